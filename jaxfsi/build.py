@@ -225,6 +225,7 @@ def build(scene: Scene):
             laplacian_full=jnp.asarray(laplacian_full),
             surface_threshold=jnp.asarray(spec.surface_threshold),
             cg_tol=jnp.asarray(scene.numerics.cg_tol),
+            clearance=jnp.asarray(spec.wall_clearance * spec.dx),
         )
         n = len(x)
         fstate = FluidState(

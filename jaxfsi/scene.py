@@ -42,6 +42,8 @@ class FluidSpec:
         hydrostatic_start: start from p = ρ₀ g (y_s − y) instead of p = 0.
         expected_speed: the peak speed (m/s) the CFL check uses; ``None`` means 2·sqrt(g H),
             H the height of the tallest block (a dam-break bound).
+        wall_clearance: the closest a particle may approach a wall within a step, in units of dx
+            (the impermeability guard; particles start dx/2 from walls).
     """
 
     blocks: tuple[FluidBlock, ...]
@@ -53,6 +55,7 @@ class FluidSpec:
     surface_threshold: float = 0.95
     hydrostatic_start: bool = True
     expected_speed: float | None = None
+    wall_clearance: float = 0.5
 
 
 @dataclasses.dataclass(frozen=True)

@@ -25,8 +25,8 @@ def _operator():
     fp, _ = fluid_pairs(x, state.fluid.mask, idx, physics.fluid.support, model.fluid.volume)
     feats = ierp.features(physics.walls, state.walls)
     cand, _ = neighbours.candidates(idx, n, state.walls.anchor_features, physics.walls.n_features, 8)
-    wp, _ = wall_pairs(x, state.fluid.mask, fp, feats, cand, physics.fluid.support,
-                       model.fluid.volume, model.gravity)
+    wp, _ = wall_pairs(x, state.fluid.v, state.fluid.mask, fp, feats, cand,
+                       physics.fluid.support, model.fluid.volume, model.gravity, model.dt)
     coef = isph.ppe_coefficients(fp, wp)
     return coef, fp.j, n
 

@@ -17,6 +17,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..walls import ierp
 from . import cg
 from .pairs import FluidPairs, WallPairs
 
@@ -116,14 +117,58 @@ def solve_pressure(rhs, coef, j, deficit, padding, p_guess, *, tol, maxiter):
     return cg.solve(matvec, b, x0=x0, diag=diag, tol=tol, maxiter=maxiter)
 
 
-def wall_loads(per_triple_accel, mass, wp: WallPairs, n_features: int):
-    """Sum −m aᵢ over the triples of each feature: the force each feature receives (eq. 25),
-    its moment about the feature origin, and the power the walls put into the fluid."""
+class Guard(eqx.Module):
+    """What the impermeability guard did in one step.
+
+    Attributes:
+        dv: (N, C, dim) velocity change given to particle i by candidate feature c (m/s).
+        v_wall: (N, C, dim) wall velocity at the nearest point of that feature (m/s).
+    """
+
+    dv: jax.Array
+    v_wall: jax.Array
+
+
+def impermeability(x, v, dt, feats, cand, mask, clearance_min):
+    """Stop particles from approaching a wall closer than ``clearance_min`` within one step.
+
+    The mirrored terms bound the wall-normal velocity only in proportion to how complete the kernel
+    support is, so a free-surface particle sliding on a wall (the toe of a surge) is held up by a
+    fraction of its weight and creeps into the wall. Here, after the projection, the velocity
+    relative to each candidate feature (segments where i projects onto them, convex corners in their
+    wedge) is limited so that the clearance after the position update is not below
+    ``clearance_min`` — or, if it already is, does not shrink. The guard only ever removes approach
+    velocity (it never pushes a particle out), so it dissipates energy; the impulse is returned per
+    feature so that the exact wall reaction keeps momentum conserved. Slots are treated one after the
+    other, so that two faces of a corner do not both remove the same velocity.
+
+    Returns the corrected velocity (N, dim) and the :class:`Guard` record.
+    """
+    n_feat = feats.kind.shape[0]
+    rows = jax.tree.map(lambda a: a[jnp.clip(cand, 0, n_feat - 1)], feats)
+    dist, normal, v_wall, valid = jax.vmap(jax.vmap(ierp.clearance, in_axes=(0, None)))(rows, x)
+    valid = valid & (cand < n_feat) & mask[:, None]
+    dvs = []
+    for c in range(cand.shape[1]):
+        u_n = jnp.sum((v - v_wall[:, c]) * normal[:, c], axis=-1)
+        slowest = jnp.minimum(0.0, (dist[:, c] - clearance_min) / -dt)
+        dv_n = jnp.where(valid[:, c] & (u_n < slowest), slowest - u_n, 0.0)
+        dv = dv_n[:, None] * normal[:, c]
+        v = v + dv
+        dvs.append(dv)
+    return v, Guard(dv=jnp.stack(dvs, axis=1), v_wall=v_wall)
+
+
+def wall_loads(per_triple_accel, mass, wp: WallPairs, n_features: int, guard: Guard, dt):
+    """Sum −m aᵢ over the triples of each feature, and the guard's impulses −m Δv/Δt: the force
+    each feature receives (eq. 25), per (particle, feature) for the moments, and the power the walls
+    put into the fluid."""
     f_triple = -mass * per_triple_accel  # (N, K+1, C, dim): force on the wall
-    f_ic = jnp.sum(f_triple, axis=1)  # (N, C, dim)
+    f_guard = -mass * guard.dv / dt  # (N, C, dim)
+    f_ic = jnp.sum(f_triple, axis=1) + f_guard
     ids = wp.feature.reshape(-1)
     force = jax.ops.segment_sum(f_ic.reshape(-1, f_ic.shape[-1]), ids, num_segments=n_features + 1)
-    power = -jnp.sum(f_triple * wp.v_wall)
+    power = -jnp.sum(f_triple * wp.v_wall) - jnp.sum(f_guard * guard.v_wall)
     return force[:n_features], f_ic, power
 
 

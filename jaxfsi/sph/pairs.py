@@ -43,9 +43,13 @@ class WallPairs(eqx.Module):
         lap: (N, K+1, C) weight · V · 2|dW/dr|/r at the mirrored distance.
         v_wall: (N, K+1, C, dim) wall velocity where the pair interacts.
         normal: (N, K+1, C, dim) reflection normal (slip ghosts), zero for point mirrors.
-        head: (N, K+1, C) (g − a_wall)·(M x_j − x_j) (m²/s²): the ghost's pressure exceeds p_j by
-            ρ₀ times this — the wall's Neumann condition ∂p/∂n = ρ₀ (g − a_wall)·n carried across
-            the mirror distance, so that still water is held up by its walls.
+        head: (N, K+1, C) [(g − a_wall) + max(0, (v_j − v_wall)·e)/Δt]·(M x_j − x_j) (m²/s²),
+            e the unit vector from x_j to its mirror: the ghost's pressure exceeds p_j by ρ₀ times
+            this. It is the projection's Neumann condition — the wall-normal pressure gradient that
+            cancels, within one step, gravity's pull and the particle's own approach towards the
+            wall — carried across the mirror distance. The gravity part holds still water up; the
+            approach part is one-sided: walls push against an approach and never pull a particle
+            that leaves (a wall has no tension).
         contact: (N, C, dim) nearest point of each feature to particle i (eq. 25's point).
     """
 
@@ -82,9 +86,10 @@ def fluid_pairs(x, mask, idx, support: float, volume):
     return pairs, wsum
 
 
-def wall_pairs(x, mask, fluid: FluidPairs, feats, cand, support: float, volume, gravity):
+def wall_pairs(x, v, mask, fluid: FluidPairs, feats, cand, support: float, volume, gravity, dt):
     """Mirrored pair weights for every (particle, neighbour or self, candidate feature) triple,
-    and the wall part of each particle's kernel sum."""
+    and the wall part of each particle's kernel sum; ``v`` (m/s) and ``dt`` (s) enter the
+    ghosts' pressure head (see :class:`WallPairs`)."""
     n, dim = x.shape
     self_j = jnp.arange(n)[:, None]
     j = jnp.concatenate([fluid.j, self_j], axis=1)
@@ -93,18 +98,20 @@ def wall_pairs(x, mask, fluid: FluidPairs, feats, cand, support: float, volume, 
     cand_ok = cand < n_feat
     feat_rows = jax.tree.map(lambda a: a[jnp.clip(cand, 0, n_feat - 1)], feats)
 
-    def per_particle(x_i, x_js, feat_i, ok_i, cand_ok_i):
+    def per_particle(x_i, x_js, v_js, feat_i, ok_i, cand_ok_i):
         def per_feature(feat):
             return jax.vmap(lambda x_j: ierp.mirror(feat, x_i, x_j))(x_js)
 
         weight, x_m, v_wall, a_wall, normal = jax.vmap(per_feature, out_axes=1)(feat_i)
         contact = jax.vmap(lambda f: ierp.nearest_point(f, x_i))(feat_i)
         weight = weight * (ok_i[:, None] & cand_ok_i[None, :])
-        head = jnp.sum((gravity - a_wall) * (x_m - x_js[:, None, :]), axis=-1)
+        off = x_m - x_js[:, None, :]
+        approach = jnp.maximum(jnp.sum((v_js[:, None, :] - v_wall) * off, axis=-1), 0.0)
+        head = jnp.sum((gravity - a_wall) * off, axis=-1) + approach / dt
         return weight, x_m, v_wall, normal, head, contact
 
     weight, x_m, v_wall, normal, head, contact = jax.vmap(per_particle)(
-        x, x[j], feat_rows, ok, cand_ok
+        x, x[j], v[j], feat_rows, ok, cand_ok
     )
     w, gw, lap = _kernel_terms(x[:, None, None, :] - x_m, support, dim, volume)
     pairs = WallPairs(

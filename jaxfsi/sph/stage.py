@@ -55,8 +55,8 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
             physics.walls.candidate_capacity,
         )
         errors = errors | bit
-        wp, wsum_wall = wall_pairs(fl.x, fl.mask, fp, feats, cand, fp_static.support,
-                                   fm.volume.astype(dtype), model.gravity.astype(dtype))
+        wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, cand, fp_static.support,
+                                   fm.volume.astype(dtype), model.gravity.astype(dtype), dt)
         wsum = wsum + wsum_wall
 
     density = fm.density.astype(dtype)
@@ -92,13 +92,16 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     # Projection and position update.
     a_p, p_triple = isph.pressure_acceleration(p, density, fp, wp)
     v_new = jnp.where(fl.mask[:, None], v_star + dt * a_p, 0.0)
+    if wp is not None:
+        v_new, guard = isph.impermeability(fl.x, v_new, dt, feats, cand, fl.mask,
+                                           fm.clearance.astype(dtype))
     x_new = fl.x + dt * v_new
 
     loads = None
     if wp is not None:
         triple = p_triple if visc_triple is None else p_triple + visc_triple
         mass = density * fm.volume.astype(dtype)
-        force, f_ic, power = isph.wall_loads(triple, mass, wp, physics.walls.n_features)
+        force, f_ic, power = isph.wall_loads(triple, mass, wp, physics.walls.n_features, guard, dt)
         moment = isph.moments_2d(f_ic, wp, feats.origin, physics.walls.n_features)
         loads = isph.WallLoads(force=force, moment=moment, power=power)
 

@@ -44,6 +44,7 @@ class FluidModel(eqx.Module):
         laplacian_full: full-support value of Σ V 2|W'|/r on that lattice (m⁻²).
         surface_threshold: free surface where Σ V W < threshold · n0.
         cg_tol: relative residual at which CG stops.
+        clearance: closest approach to a wall within a step (m), see ``isph.impermeability``.
     """
 
     density: Float[Array, ""]
@@ -54,6 +55,7 @@ class FluidModel(eqx.Module):
     laplacian_full: Float[Array, ""]
     surface_threshold: Float[Array, ""]
     cg_tol: Float[Array, ""]
+    clearance: Float[Array, ""]
 
 
 class FluidState(eqx.Module):

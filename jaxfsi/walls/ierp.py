@@ -21,6 +21,7 @@ import math
 
 import jax.numpy as jnp
 
+from ..sph.kernel import safe_norm
 from .types import Features, WallPhysics, WallState
 
 KIND_NONE, KIND_POLYGON, KIND_CONCAVE, KIND_CONVEX = 0, 1, 2, 3
@@ -114,11 +115,8 @@ def mirror(feat: Features, x_i, x_j):
     a_seg = (1.0 - frac) * feat.acc_a + frac * feat.acc_b
 
     # Corner: point reflection through the vertex.
-    def in_wedge(x):
-        rel = x - feat.origin
-        return (jnp.dot(rel, feat.tangent) > 0.0) & (jnp.dot(rel, feat.tangent_out) < 0.0)
-
-    wedge = jnp.where(feat.kind == KIND_CONVEX, in_wedge(x_i) & in_wedge(x_j), True)
+    convex = feat.kind == KIND_CONVEX
+    wedge = jnp.where(convex, _in_convex_wedge(feat, x_i) & _in_convex_wedge(feat, x_j), True)
     corner_weight = jnp.where(wedge, feat.weight, 0.0)
     x_corner = 2.0 * feat.origin - x_j
 
@@ -128,6 +126,39 @@ def mirror(feat: Features, x_i, x_j):
     a_wall = jnp.where(polygon, a_seg, feat.acc_a)
     reflect_normal = jnp.where(polygon, feat.normal, 0.0)
     return weight, x_m, v_wall, a_wall, reflect_normal
+
+
+def _in_convex_wedge(feat: Features, x):
+    """Whether x lies in the region a convex corner's point mirror serves (beyond both faces)."""
+    rel = x - feat.origin
+    return (jnp.dot(rel, feat.tangent) > 0.0) & (jnp.dot(rel, feat.tangent_out) < 0.0)
+
+
+def clearance(feat: Features, x_i):
+    """Distance from the wall of one feature (a row of :class:`Features`) to x_i, for the
+    impermeability guard.
+
+    Segments measure the signed distance along their normal where x_i projects onto the segment;
+    convex corners measure the distance to the vertex inside the wedge that no face serves.
+    Concave corners are covered by their two faces.
+
+    Returns:
+        distance: signed distance into the fluid (m).
+        normal: unit direction of increasing distance.
+        v_wall: wall velocity at the nearest point (m/s).
+        valid: whether the feature constrains x_i.
+    """
+    polygon = feat.kind == KIND_POLYGON
+    s = jnp.dot(x_i - feat.origin, feat.tangent)
+    on_segment = polygon & (s >= 0.0) & (s <= feat.length)
+    frac = jnp.clip(s / jnp.where(polygon, feat.length, 1.0), 0.0, 1.0)
+    rel = x_i - feat.origin
+    r, r_safe = safe_norm(rel)
+    convex = (feat.kind == KIND_CONVEX) & _in_convex_wedge(feat, x_i)
+    distance = jnp.where(polygon, jnp.dot(rel, feat.normal), r)
+    normal = jnp.where(polygon, feat.normal, rel / r_safe)
+    v_wall = jnp.where(polygon, (1.0 - frac) * feat.vel_a + frac * feat.vel_b, feat.vel_a)
+    return distance, normal, v_wall, on_segment | convex
 
 
 def nearest_point(feat: Features, x_i):
