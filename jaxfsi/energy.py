@@ -19,14 +19,16 @@ def fluid_energies(physics, model, fluid):
 def initial(physics, model, fluid) -> Energy:
     """The ledger at t = 0."""
     kinetic, potential = fluid_energies(physics, model, fluid)
-    return Energy(kinetic=kinetic, potential=potential, wall_work=jnp.zeros_like(kinetic))
+    zero = jnp.zeros_like(kinetic)
+    return Energy(kinetic=kinetic, potential=potential, initial=kinetic + potential,
+                  wall_work=zero, peak_excess=zero)
 
 
 def update(physics, model, state, wall_work_increment) -> Energy:
-    """The ledger after a step: current energies and the accumulated wall work."""
+    """The ledger after a step: current energies, the accumulated wall work and the peak excess."""
     kinetic, potential = fluid_energies(physics, model, state.fluid)
-    return Energy(
-        kinetic=kinetic,
-        potential=potential,
-        wall_work=state.energy.wall_work + wall_work_increment.astype(kinetic.dtype),
-    )
+    e = state.energy
+    wall_work = e.wall_work + wall_work_increment.astype(kinetic.dtype)
+    excess = kinetic + potential - e.initial - wall_work
+    return Energy(kinetic=kinetic, potential=potential, initial=e.initial, wall_work=wall_work,
+                  peak_excess=jnp.maximum(e.peak_excess, excess))

@@ -11,13 +11,22 @@ from jaxtyping import Array, Float, Int
 class Energy(eqx.Module):
     """Energy ledger of the fluid and walls (J, or J/m in 2D), accumulated every step.
 
-    ``wall_work`` is the work done on the fluid by moving walls, so that kinetic + potential never
-    exceeds its initial value plus ``wall_work`` (viscosity and the projection only remove energy).
+    Viscosity, the projection and the wall guard only remove energy, so kinetic + potential should
+    never exceed ``initial`` plus ``wall_work``; ``peak_excess`` records by how much it ever did
+    (the hard cases bound it).
+
+    Attributes:
+        kinetic, potential: the current values.
+        initial: kinetic + potential at t = 0.
+        wall_work: work done on the fluid by moving walls so far.
+        peak_excess: max over the steps so far of kinetic + potential − initial − wall_work.
     """
 
     kinetic: Float[Array, ""]
     potential: Float[Array, ""]
+    initial: Float[Array, ""]
     wall_work: Float[Array, ""]
+    peak_excess: Float[Array, ""]
 
 
 class State(eqx.Module):

@@ -25,9 +25,8 @@ def test_still_water_20000_steps():
     # no drift of the free surface: the top particles stay within dx/2 of where they started
     top = np.sort(x[:, 1])[-10:]
     assert abs(np.mean(top) - (depth - 0.005)) < 0.005
-    # energy: kinetic + potential never above the initial value (no wall work here) + 1e-6 ρgH·H·W
-    e = state.energy
-    e0 = jf.build(scene)[2].energy
-    assert float(e.kinetic + e.potential) <= float(e0.kinetic + e0.potential) + 1e-6 * RHO * G * depth**3
+    # energy: kinetic + potential never above the initial value (no wall work here), at any step,
+    # by more than 1e-6 ρgH·H·W
+    assert float(state.energy.peak_excess) <= 1e-6 * RHO * G * depth**3
     # pressure bounded by a few ρgH (hydrostatic is 1 ρgH at the floor)
     assert p.max() < 2.0 * RHO * G * depth
