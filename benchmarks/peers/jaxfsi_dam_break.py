@@ -3,32 +3,32 @@
 Water column of width L and height 2L at the left wall of jaxfsi's dam-break tank, dry bed.
 Usage (in the project's environment): python jaxfsi_dam_break.py --n 50 --out run.json
 
-The compile time is taken from ``result.summary`` when jaxfsi reports it there; otherwise a short warm-up run of
-the same scene is timed first and reported as the first-run (compile) time, and the main run is timed on its own.
+The front is taken both ways: with the peers' shared definition (``_front.surge_front``) on the particle positions
+of every saved frame (written to HDF5 and read back), which is what the comparison uses, and from jaxfsi's own
+``front`` probe (``Z_over_L_probe``). Compile and run times are those ``result.summary`` reports: ``compile_s`` (the ahead-of-time compile of the time
+step, cold unless JAX's persistent cache is on) and ``run_s`` (the chunks of steps, compile excluded).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import math
 import os
 import sys
+import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _front import rates, write_record  # noqa: E402
+from _front import rates, surge_front, write_record  # noqa: E402
 
 G = 9.81
-COMPILE_KEYS = ("compile_s", "compile_time_s", "compile_time", "jit_s")
-WALL_KEYS = ("run_s", "wall_s", "wall_time_s", "run_time_s", "wall_time")
-STEP_KEYS = ("steps", "n_steps")
 
 
-def _first(summary: dict, keys):
-    for k in keys:
-        if k in summary and summary[k] is not None:
-            return summary[k]
-    return None
+def _shared_front(frame: dict, dx: float) -> float:
+    """The peers' front definition on one saved frame (m from the back wall at x = 0, bed at y = 0)."""
+    x = frame["fluid/x"]
+    return surge_front(x[:, 0], x[:, 1], x_wall=0.0, y_bed=0.0, dx=dx)
 
 
 def parse_args(argv=None):
@@ -46,6 +46,7 @@ def main(argv=None):
     import numpy as np
 
     import jaxfsi as jf
+    from jaxfsi.io.hdf5 import read_frame
 
     L = args.width
     dx = L / args.n
@@ -53,41 +54,27 @@ def main(argv=None):
     t_end, save_dt = args.T_end / Tfac, args.save_dT / Tfac
     scene = jf.scenes.dam_break(dim=2, width=L, dx=dx)
 
-    t0 = time.perf_counter()
-    result = jf.run(scene, t_end=t_end, save_dt=save_dt, out=None)
-    total_s = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        result = jf.run(scene, t_end=t_end, save_dt=save_dt, out=out)
+        total_s = time.perf_counter() - t0
+        shared = [_shared_front(read_frame(result.out / "output.h5", i), dx)
+                  for i in range(len(result.series["t"]))]
     summary = dict(result.summary)
-    compile_s = _first(summary, COMPILE_KEYS)
-    wall_s = _first(summary, WALL_KEYS)
-    compile_note = "from result.summary"
-    if compile_s is None or wall_s is None:
-        # No split reported: time a short warm-up run (compiles), then the full run again.
-        t0 = time.perf_counter()
-        jf.run(scene, t_end=2 * save_dt, save_dt=save_dt, out=None)
-        compile_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        result = jf.run(scene, t_end=t_end, save_dt=save_dt, out=None)
-        wall_s = time.perf_counter() - t0
-        summary = dict(result.summary)
-        compile_note = "first-run time of a 2-frame warm-up run (compile + a few steps)"
-
+    compile_s, wall_s, steps, n_fluid = (summary[k] for k in ("compile_s", "run_s", "steps", "particles"))
     t = np.asarray(result.series["t"], dtype=float)
-    front = np.asarray(result.series["front"], dtype=float)
-    steps = _first(summary, STEP_KEYS)
-    state = result.state
-    try:
-        n_fluid = int(np.asarray(state.fluid.mask).sum())
-    except AttributeError:
-        n_fluid = int(summary.get("n_fluid", 2 * args.n * args.n))
-    t_sim = float(t[-1]) if t.size else t_end
+    probe = np.asarray(result.series["front"], dtype=float)
+    t_sim = float(t[-1])
     rec = {
-        "code": f"jaxfsi {getattr(jf, '__version__', '')}".strip(), "scheme": "stabilized ISPH + IERP walls",
+        "code": f"jaxfsi {importlib.metadata.version('jaxfsi')}", "scheme": "stabilized ISPH + IERP walls",
         "n_across_L": args.n, "dx_over_L": 1.0 / args.n, "width_m": L, "n_fluid": n_fluid, "n_total": n_fluid,
-        "steps": steps, "t_end": t_sim, "T_end": t_sim * Tfac, "compile_s": compile_s, "compile_note": compile_note,
+        "steps": steps, "t_end": t_sim, "T_end": t_sim * Tfac, "compile_s": compile_s,
+        "compile_note": "result.summary['compile_s']: ahead-of-time compile of the chunk of steps",
         "wall_s": wall_s, "total_s": total_s,
-        **rates(n_fluid, int(steps or 0), float(wall_s), t_sim),
-        "front_definition": "jaxfsi's own 'front' probe (largest x on the bed + dx/2, droplets ignored)",
-        "T": (t * Tfac).tolist(), "Z_over_L": (front / L).tolist(), "summary": summary,
+        **rates(n_fluid, steps, wall_s, t_sim),
+        "front_definition": "shared (_front.surge_front) on the saved frames; Z_over_L_probe: jaxfsi's 'front' probe",
+        "T": (t * Tfac).tolist(), "Z_over_L": (np.asarray(shared) / L).tolist(),
+        "Z_over_L_probe": (probe / L).tolist(), "summary": summary,
     }
     write_record(args.out, rec)
     print(f"jaxfsi: N_fluid={n_fluid} dx=L/{args.n} steps={steps} compile={compile_s:.1f}s run={wall_s:.1f}s "

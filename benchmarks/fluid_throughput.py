@@ -1,0 +1,203 @@
+"""Fluid throughput: time per step of the dam break against the number of particles.
+
+The scene is ``jf.scenes.dam_break`` (column L × 2L, L = 0.4 m, tank 5 L, dt at 0.9 of the CFL limit),
+built with ``jf.build`` and stepped with ``jf.simulate``. For each size, in its own process (so that its peak
+memory is its own):
+
+* compile time: ``eqx.filter_jit(...).lower(...).compile()`` of a chunk of ``--steps`` steps, timed apart;
+* run time per step: the median over ``--repeats`` timed chunks (after one untimed warm-up chunk), each chunk
+  going on from the last, so the timings cover the first (1 + repeats) · steps steps after the release;
+* particle-steps per second, CG iterations per step (every step of the timed chunks), peak resident memory;
+
+then the exponent b of the fit time per step ∝ N^b over the sizes.
+
+    python benchmarks/fluid_throughput.py               # about 2.5k, 10k and 40k particles
+    python benchmarks/fluid_throughput.py --quick       # the first two
+    python benchmarks/fluid_throughput.py --sizes 1000,4000
+    python benchmarks/fluid_throughput.py --dim 3       # 3D sizes (once dam_break(dim=3) exists)
+
+Writes ``benchmarks/results/fluid_throughput[_3d].json`` and prints a markdown table with the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import numpy as np
+
+import jaxfsi as jf
+
+RESULTS = Path(__file__).resolve().parent / "results"
+WIDTH = 0.4
+#: Target particle counts per dimension; --quick takes the first QUICK[dim] of them.
+SIZES = {2: (2500, 10000, 40000), 3: (10000, 40000)}
+QUICK = {2: 2, 3: 1}
+#: Particles across L of the coarse scene that sets the particles-per-across³ scaling.
+PROBE_ACROSS = 4
+
+
+def machine() -> dict:
+    """Platform, cores, versions and the load other processes put on the machine (1-min average)."""
+    return dict(platform=platform.platform(), processor=platform.processor() or platform.machine(),
+                cpus=os.cpu_count(), python=platform.python_version(), jax=jax.__version__,
+                backend=jax.default_backend(), device=str(jax.devices()[0]),
+                load_average_1min=os.getloadavg()[0])
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far (MiB; Linux reports ru_maxrss in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def dam_break(dim: int, across: int):
+    """The benchmark scene at ``across`` particles over the column width; ValueError where the scene
+    does not exist in ``dim`` dimensions."""
+    return jf.scenes.dam_break(dim=dim, width=WIDTH, dx=WIDTH / across)
+
+
+def across_for(dim: int, target: int) -> int:
+    """Particles across L that give about ``target`` particles (the count grows as across^dim)."""
+    _, _, state = jf.build(dam_break(dim, PROBE_ACROSS))
+    per_cell = int(np.sum(np.asarray(state.fluid.mask))) / PROBE_ACROSS**dim
+    return max(PROBE_ACROSS, round((target / per_cell) ** (1.0 / dim)))
+
+
+def chunk(physics, model, state, n_steps: int):
+    """``n_steps`` single steps of ``jf.simulate`` in one scan, returning the final state and the CG
+    iterations of every step (``simulate`` itself keeps only the last solve's count)."""
+    def body(s, _):
+        s = jf.simulate(physics, model, s, 1)
+        return s, s.fluid.cg_iterations
+
+    return jax.lax.scan(body, state, None, length=n_steps)
+
+
+def measure(dim: int, across: int, steps: int, repeats: int) -> dict:
+    """Compile, warm up and time one size (see the module docstring)."""
+    t0 = time.perf_counter()
+    scene = dam_break(dim, across)
+    physics, model, state = jf.build(scene)
+    build_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    compiled = eqx.filter_jit(chunk).lower(physics, model, state, steps).compile()
+    compile_s = time.perf_counter() - t0
+    state, _ = jax.block_until_ready(compiled(physics, model, state, steps))
+    times, cg = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        state, iterations = jax.block_until_ready(compiled(physics, model, state, steps))
+        times.append(time.perf_counter() - t0)
+        cg.extend(np.asarray(iterations).tolist())
+    n = int(np.sum(np.asarray(state.fluid.mask)))
+    s_per_step = statistics.median(times) / steps
+    memory = jax.devices()[0].memory_stats() or {}
+    return dict(
+        dim=dim, across=across, dx=scene.fluid.dx, particles=n, dt=scene.dt, steps_per_chunk=steps,
+        repeats=repeats, steps_timed=steps * repeats, t_end=float(state.t), build_s=build_s,
+        compile_s=compile_s, chunk_s=times, s_per_step=s_per_step, particle_steps_per_s=n / s_per_step,
+        cg_iterations_per_step=float(np.mean(cg)), cg_iterations_max=int(np.max(cg)),
+        peak_rss_mb=peak_rss_mb(), device_peak_bytes=memory.get("peak_bytes_in_use"),
+        errors=jf.ErrorBit(int(state.errors)).name,
+    )
+
+
+def measure_in_subprocess(dim: int, across: int, steps: int, repeats: int) -> dict:
+    """:func:`measure` in a fresh interpreter, so that the peak memory and the compile are this size's."""
+    cmd = [sys.executable, __file__, "--one", str(across), "--dim", str(dim), "--steps", str(steps),
+           "--repeats", str(repeats)]
+    done = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def fitted_exponent(rows: list[dict]) -> float | None:
+    """b in s_per_step ∝ N^b, least squares in log-log over the sizes (None for fewer than two)."""
+    if len(rows) < 2:
+        return None
+    n = np.log([r["particles"] for r in rows])
+    t = np.log([r["s_per_step"] for r in rows])
+    return float(np.polyfit(n, t, 1)[0])
+
+
+def table(rows: list[dict]) -> str:
+    """The markdown table of the sizes."""
+    head = ("particles", "across L", "compile s", "ms / step", "particle-steps/s", "CG it. / step",
+            "peak RSS MiB", "errors")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        lines.append(f"| {r['particles']} | {r['across']} | {r['compile_s']:.1f} | {1e3 * r['s_per_step']:.1f} "
+                     f"| {r['particle_steps_per_s']:.3g} | {r['cg_iterations_per_step']:.0f} "
+                     f"| {r['peak_rss_mb']:.0f} | {r['errors']} |")
+    return "\n".join(lines)
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dim", type=int, choices=(2, 3), default=2)
+    p.add_argument("--quick", action="store_true", help="only the smaller sizes (2D: about 2.5k and 10k)")
+    p.add_argument("--sizes", default=None, help="comma-separated target particle counts, e.g. 2500,10000")
+    p.add_argument("--steps", type=int, default=20, help="steps per timed chunk")
+    p.add_argument("--repeats", type=int, default=3, help="timed chunks per size (median taken)")
+    p.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)  # child: one size, JSON out
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    if args.one is not None:
+        print(json.dumps(measure(args.dim, args.one, args.steps, args.repeats)))
+        return
+    if args.dim == 3:
+        # 3D path: runs as soon as jf.scenes.dam_break(dim=3) exists.
+        try:
+            dam_break(3, PROBE_ACROSS)
+        except ValueError as e:
+            raise SystemExit(f"--dim 3: jf.scenes.dam_break(dim=3) is not available yet ({e}); "
+                             "the 3D throughput sizes run once it is.") from None
+    targets = ([int(s) for s in args.sizes.split(",")] if args.sizes
+               else SIZES[args.dim][:QUICK[args.dim]] if args.quick else SIZES[args.dim])
+    info = machine()
+    rows = []
+    for target in targets:
+        across = across_for(args.dim, target)
+        load = os.getloadavg()[0]
+        print(f"[fluid_throughput] dim={args.dim} target {target} particles: {across} across L "
+              f"(load average before: {load:.1f})", flush=True)
+        row = measure_in_subprocess(args.dim, across, args.steps, args.repeats)
+        row["load_average_before"] = load
+        rows.append(row)
+        print(f"  {row['particles']} particles: compile {row['compile_s']:.1f} s, "
+              f"{1e3 * row['s_per_step']:.1f} ms/step, CG {row['cg_iterations_per_step']:.0f}/step", flush=True)
+    exponent = fitted_exponent(rows)
+    shared = max(r["load_average_before"] for r in rows) > 0.5
+    md = table(rows)
+    fit = "—" if exponent is None else f"{exponent:.2f}"
+    machine_line = (f"{info['platform']}, {info['cpus']} CPUs, jax {info['jax']} ({info['backend']})"
+                    + ("; shared machine: other jobs were running (load average before each size in the JSON)"
+                       if shared else ""))
+    print(f"\n2D dam break, {args.steps} steps x {args.repeats} chunks per size (median), after "
+          f"{args.steps} warm-up steps from the release\n" if args.dim == 2 else "\n3D dam break\n")
+    print(md)
+    print(f"\ntime per step ~ N^b, b = {fit}\nmachine: {machine_line}")
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    out = RESULTS / ("fluid_throughput.json" if args.dim == 2 else "fluid_throughput_3d.json")
+    out.write_text(json.dumps({
+        "command": "python benchmarks/fluid_throughput.py " + " ".join(sys.argv[1:] if argv is None else argv),
+        "scene": f"jf.scenes.dam_break(dim={args.dim}, width={WIDTH}, dx=width/across)",
+        "machine": info, "shared_machine": shared, "fitted_exponent": exponent,
+        "table_markdown": md, "sizes": rows}, indent=1))
+    print(f"wrote {out.relative_to(RESULTS.parents[1])}")
+
+
+if __name__ == "__main__":
+    main()
