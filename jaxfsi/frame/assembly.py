@@ -81,7 +81,8 @@ def element_strain_increments(fphys, fmodel, fstate, delta) -> Float[Array, "el 
 
 
 def internal_forces(fphys, fmodel, fstate, d_m, delta):
-    """Assembled internal force (nodes·ndof,) and tangent (n, n) at increments ``delta``."""
+    """Assembled internal force (nodes·ndof,) and the element tangent blocks (el, 2·ndof, 2·ndof)
+    at increments ``delta``, padded elements zeroed (assembled or applied by :mod:`.linear`)."""
     conn = fstate.conn
     grad = jax.grad(lambda de, *a: _element_potential(fphys, de, *a))
     both = jax.jacfwd(lambda de, *a: (grad(de, *a), grad(de, *a)), has_aux=True)
@@ -91,10 +92,7 @@ def internal_forces(fphys, fmodel, fstate, d_m, delta):
         fstate.s, fstate.sigma, d_m, d0)
     mask = fmodel.mask
     n_el, nd = conn.shape[0], 2 * fphys.ndof
-    f_e = jnp.where(mask[:, None], f_e.reshape(n_el, nd), 0.0)
+    f_e = jnp.where(mask[:, None, None], f_e.reshape(n_el, 2, fphys.ndof), 0.0)
     k_e = jnp.where(mask[:, None, None], k_e.reshape(n_el, nd, nd), 0.0)
-    idx = (conn[:, :, None] * fphys.ndof + jnp.arange(fphys.ndof)).reshape(n_el, nd)
-    n = fphys.n_nodes * fphys.ndof
-    f = jnp.zeros(n, f_e.dtype).at[idx].add(f_e)
-    k = jnp.zeros((n, n), k_e.dtype).at[idx[:, :, None], idx[:, None, :]].add(k_e)
-    return f, k
+    f = jnp.zeros((fphys.n_nodes, fphys.ndof), f_e.dtype).at[conn].add(f_e)
+    return f.reshape(-1), k_e

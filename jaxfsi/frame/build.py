@@ -121,7 +121,8 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
         rayleigh_mass=jnp.asarray(spec.rayleigh_mass, dtype),
         rayleigh_stiffness=jnp.asarray(spec.rayleigh_stiffness, dtype),
         newton_tol=jnp.asarray(spec.newton_tol if np.dtype(dtype) == np.float64 else max(spec.newton_tol, 1e-5),
-                               dtype))
+                               dtype),
+        krylov_tol=jnp.asarray(spec.krylov_tol, jnp.float64))  # the Krylov solve runs in float64
     control = -1
     if spec.analysis == "static" and spec.control is not None:
         control = spec.control.node * ndof + spec.control.dof
@@ -130,7 +131,10 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
         control_dof=control, plasticity=bool(spec.plasticity),
         geometric_nonlinearity=bool(spec.geometric_nonlinearity),
         damping=bool(spec.rayleigh_mass != 0.0 or spec.rayleigh_stiffness != 0.0),
-        newton_max_iter=int(spec.newton_max_iter), newton_fixed_iterations=bool(spec.newton_fixed_iterations))
+        newton_max_iter=int(spec.newton_max_iter), newton_fixed_iterations=bool(spec.newton_fixed_iterations),
+        matrix_free=spec.linear_solver == "matrix_free" or (
+            spec.linear_solver == "auto" and n_el > spec.matrix_free_above),
+        krylov_max_iter=int(spec.krylov_max_iter))
     state = initial_state(phys, model, spec, _pad(conn, n_el), X.shape[0], dtype, gravity)
     if not phys.dynamic:
         check_mechanism(phys, model, state, n_user=len(spec.nodes), names=DOF_NAMES[dim])
@@ -176,5 +180,6 @@ def initial_state(phys, model, spec, conn, n_real, dtype, gravity) -> FrameState
         fracture_time=jnp.full((n_el, 2), jnp.inf, dtype), release_force=zeros(n_el, 2, ndof),
         load_factor=jnp.asarray(0.0 if not phys.dynamic else 1.0, dtype), reaction=zeros(nn, ndof),
         f_ext=f0, kinetic=0.5 * jnp.sum(mass * v**2), elastic=zeros(), plastic_dissipation=zeros(),
-        damping_dissipation=zeros(), event_energy=zeros(), external_work=zeros(), newton_iterations=jnp.int32(0))
+        damping_dissipation=zeros(), event_energy=zeros(), external_work=zeros(), newton_iterations=jnp.int32(0),
+        linear_iterations=jnp.int32(0))
 

@@ -155,6 +155,15 @@ class FrameSpec:
         newton_tol: relative residual tolerance of the equilibrium iterations.
         newton_fixed_iterations: always run ``newton_max_iter`` iterations (a fixed count, so that
             reverse-mode gradients can cross the step; DESIGN.md §9).
+        linear_solver: how each equilibrium iteration solves its linear system: "dense" (LU of
+            the assembled tangent), "matrix_free" (block-Jacobi preconditioned CG in 2D, BiCGStab
+            in 3D, on element blocks; memory linear in the elements) or "auto": matrix-free when
+            the frame has more than ``matrix_free_above`` elements (spare slots included).
+        matrix_free_above: the size (elements) above which "auto" goes matrix-free. The dense
+            tangent of a 3D frame of 1000 elements already takes 0.3 GB and its LU ~1e11 flop.
+        krylov_tol: relative residual tolerance of the matrix-free solve (max norm, after
+            diagonal scaling); krylov_max_iter: its cap per solve. A solve that misses the
+            tolerance sets ``ErrorBit.CG_NOT_CONVERGED``.
         spare_nodes, spare_elements: padded slots reserved for fracture (which creates nodes).
     """
 
@@ -178,5 +187,9 @@ class FrameSpec:
     newton_max_iter: int = 25
     newton_tol: float = 1.0e-9
     newton_fixed_iterations: bool = False
+    linear_solver: Literal["auto", "dense", "matrix_free"] = "auto"
+    matrix_free_above: int = 1000
+    krylov_tol: float = 1.0e-10
+    krylov_max_iter: int = 2000
     spare_nodes: int = 0
     spare_elements: int = 0

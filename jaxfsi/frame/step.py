@@ -5,7 +5,8 @@ Unknowns of a step are the nodal increments Δ and, in a static analysis, the lo
 A bordered system closes them: λ = t + Δt under load control, or u_c = t + Δt for the controlled
 DOF under displacement control (λ is then the reaction of the pushover). The iteration count has a
 static cap; the loop is a ``lax.while_loop``, or a ``fori_loop`` of fixed length (reverse-mode
-differentiable) when ``newton_fixed_iterations``.
+differentiable) when ``newton_fixed_iterations``. Each iteration's linear solve is dense or
+matrix-free (:mod:`.linear`); a failed matrix-free solve sets ``ErrorBit.CG_NOT_CONVERGED``.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from ..errors import ErrorBit, flag
 from . import asi_gauss
 from .assembly import element_strain_increments, internal_forces, lumped_mass, section_constants, section_matrices
 from .element import node_config
+from .linear import Tangent, dense_bordered, krylov_bordered
 from .loads import applied_loads, newmark_rates, node_residual
 from .rotations import orthonormalize
 
@@ -30,52 +32,47 @@ def _controlled_displacement(fphys, fmodel, fstate):
     return fstate.rot[node]  # 2D rotation (3D rotations are not controllable, see build)
 
 
-def _block_diagonal(blocks, n):
-    nn, nd, _ = blocks.shape
-    idx = jnp.arange(nn)[:, None] * nd + jnp.arange(nd)
-    return jnp.zeros((n, n), blocks.dtype).at[idx[:, :, None], idx[:, None, :]].add(blocks)
+def _newton(system, constraint, free, lam0, fphys, tol, u_ref, solve):
+    """Solve system(Δ, λ) = 0 with the bordered constraint; ``solve`` gives each correction.
 
-
-def _equilibrated_solve(a, b):
-    """Solve a x = b after symmetric Jacobi scaling: axial (EA/L) and bending (EI/L³) stiffnesses
-    and rotational DOFs differ by many orders, and the unscaled LU loses that many digits."""
-    d = jnp.abs(jnp.diagonal(a))
-    scale = jnp.where(d > 0, 1.0 / jnp.sqrt(jnp.where(d > 0, d, 1.0)), 1.0)
-    return scale * jnp.linalg.solve(a * scale[:, None] * scale[None, :], b * scale)
-
-
-def _newton(system, constraint, free, n, lam0, fphys, tol, u_ref):
-    """Solve system(Δ, λ) = 0 with the bordered constraint; returns (Δ, λ, g, iterations, converged)."""
+    Returns (Δ, λ, g, iterations, converged, linear solves ok, Krylov iterations)."""
 
     def body(_, carry):
-        delta, lam, it, done, _g = carry
-        g, jac, dg_dlam, scale = system(delta, lam)
+        delta, lam, it, done, _g, lin_ok, lin_it = carry
+        g, tangent, dg_dlam, scale = system(delta, lam)
         c, dc_ddelta, dc_dlam = constraint(delta, lam)
         gf = jnp.where(free, g, 0.0)
         ok = (jnp.max(jnp.abs(gf)) <= tol * scale) & (jnp.abs(c) <= tol * (1.0 + jnp.abs(lam)))
-        eye = jnp.eye(n, dtype=jac.dtype)
-        jac = jnp.where(free[:, None] & free[None, :], jac, eye * 1.0)
-        top = jnp.concatenate([jac, jnp.where(free, dg_dlam, 0.0)[:, None]], 1)
-        bottom = jnp.concatenate([dc_ddelta, dc_dlam[None]])[None]
-        step = _equilibrated_solve(jnp.concatenate([top, bottom], 0), -jnp.concatenate([gf, c[None]]))
+        d_delta, d_lam, solved, steps = solve(tangent, gf, jnp.where(free, dg_dlam, 0.0), c, dc_ddelta, dc_dlam)
         # a correction below the tolerance relative to the displacements also ends the iterations:
         # the residual itself floors at the rounding of the stiffest (axial) members' forces
-        tiny = jnp.max(jnp.abs(step[:n])) <= tol * jnp.maximum(jnp.max(jnp.abs(delta + step[:n])), u_ref)
-        ok = ok | (tiny & (jnp.abs(c) <= tol * (1.0 + jnp.abs(lam))) & (it > 0))
+        tiny = jnp.max(jnp.abs(d_delta)) <= tol * jnp.maximum(jnp.max(jnp.abs(delta + d_delta)), u_ref)
+        ok = ok | (tiny & solved & (jnp.abs(c) <= tol * (1.0 + jnp.abs(lam))) & (it > 0))
         keep = done | ok
-        delta = jnp.where(keep, delta, delta + step[:n])
-        lam = jnp.where(keep, lam, lam + step[n])
-        return delta, lam, it + jnp.where(keep, 0, 1), keep, g
+        delta = jnp.where(keep, delta, delta + d_delta)
+        lam = jnp.where(keep, lam, lam + d_lam)
+        lin_ok = lin_ok & (keep | solved)
+        return delta, lam, it + jnp.where(keep, 0, 1), keep, g, lin_ok, lin_it + jnp.where(keep, 0, steps)
 
-    zero = jnp.zeros(n, lam0.dtype)
-    init = (zero, lam0, jnp.int32(0), jnp.bool_(False), zero)
+    zero = jnp.zeros(free.shape[0], lam0.dtype)
+    init = (zero, lam0, jnp.int32(0), jnp.bool_(False), zero, jnp.bool_(True), jnp.int32(0))
     if fphys.newton_fixed_iterations:
         out = jax.lax.fori_loop(0, fphys.newton_max_iter + 1, body, init)
     else:
         out = jax.lax.while_loop(
             lambda c: (~c[3]) & (c[2] <= fphys.newton_max_iter), lambda c: body(0, c), init)
-    delta, lam, it, done, g = out
-    return delta, lam, g, it, done
+    delta, lam, it, done, g, lin_ok, lin_it = out
+    return delta, lam, g, it, done, lin_ok, lin_it
+
+
+def _linear_solver(fphys, fmodel, free):
+    """The correction of one equilibrium iteration, dense or matrix-free (a static choice):
+    (tangent, g, p, c, ∂c/∂Δ, ∂c/∂λ) ↦ (dΔ, dλ, ok, Krylov iterations)."""
+    if not fphys.matrix_free:
+        return lambda tangent, gf, pf, c, dcd, dcl: dense_bordered(tangent, gf, pf, free, c, dcd, dcl)
+    return lambda tangent, gf, pf, c, dcd, dcl: krylov_bordered(
+        tangent, gf, pf, free, c, fphys.control_dof, tol=fmodel.krylov_tol, max_iter=fphys.krylov_max_iter,
+        symmetric=fphys.dim == 2)
 
 
 def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
@@ -96,21 +93,22 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
     node_args = (mass, fstate.v, fstate.a, dead, pattern)
     c_k = None
     if fphys.dynamic and fphys.damping:
-        c_k = fmodel.rayleigh_stiffness * internal_forces(fphys, fmodel, fstate, d_m, jnp.zeros((nn, ndof), mass.dtype))[1]
+        k0 = internal_forces(fphys, fmodel, fstate, d_m, jnp.zeros((nn, ndof), mass.dtype))[1]
+        c_k = Tangent(element=fmodel.rayleigh_stiffness * k0, node=jnp.zeros((nn, ndof, ndof), mass.dtype),
+                      conn=fstate.conn)
 
     def system(delta_flat, lam):
         delta = delta_flat.reshape(nn, ndof)
-        f_int, k = internal_forces(fphys, fmodel, fstate, d_m, delta)
+        f_int, k_e = internal_forces(fphys, fmodel, fstate, d_m, delta)
         r_node = jax.vmap(node_fn, node_axes)(delta, lam, *node_args)
         j_node, j_lam = jax.vmap(jax.jacfwd(node_fn, argnums=(0, 1)), node_axes)(delta, lam, *node_args)
         g = f_int + r_node.reshape(-1)
-        jac = k + _block_diagonal(j_node, n)
         if c_k is not None:
             vel = newmark_rates(delta, fstate.v, fstate.a, dt=dt, gamma=gamma, beta=beta)[0]
-            g = g + c_k @ vel.reshape(-1)
-            jac = jac + c_k * (gamma / (beta * dt))
+            g = g + c_k.matvec(vel.reshape(-1))
+            k_e = k_e + c_k.element * (gamma / (beta * dt))
         scale = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(r_node)))
-        return g, jac, j_lam.reshape(-1), scale
+        return g, Tangent(element=k_e, node=j_node, conn=fstate.conn), j_lam.reshape(-1), scale
 
     e_c = jnp.zeros(n, mass.dtype)
     if not fphys.dynamic and fphys.control_dof >= 0:
@@ -123,10 +121,12 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
     lam0 = jnp.asarray(fstate.load_factor, mass.dtype)
     eps = jnp.finfo(mass.dtype).eps
     u_ref = jnp.maximum(jnp.max(jnp.abs(fstate.x - fmodel.X0)), 1e3 * eps * jnp.max(jnp.abs(fmodel.X0)))
-    delta_flat, lam, g, iters, converged = _newton(system, constraint, free, n, lam0, fphys, fmodel.newton_tol, u_ref)
+    delta_flat, lam, g, iters, converged, solved, lin_iters = _newton(
+        system, constraint, free, lam0, fphys, fmodel.newton_tol, u_ref, _linear_solver(fphys, fmodel, free))
     delta = delta_flat.reshape(nn, ndof)
-    return _update(fphys, fmodel, fstate, delta, lam, g, iters, converged, mass, dead + lam * pattern,
-                   d_diag, plastic, d_m, c_k, dt)
+    new, errors = _update(fphys, fmodel, fstate, delta, lam, g, iters, converged, mass, dead + lam * pattern,
+                          d_diag, plastic, d_m, c_k, dt, lin_iters)
+    return new, errors | flag(~solved, ErrorBit.CG_NOT_CONVERGED)
 
 
 def _hinge_limit(fphys, fmodel, fstate):
@@ -137,7 +137,8 @@ def _hinge_limit(fphys, fmodel, fstate):
     return ends - 1 + held.astype(jnp.int32)
 
 
-def _update(fphys, fmodel, fstate, delta, lam, g, iters, converged, mass, force, d_diag, plastic, d_m, c_k, dt):
+def _update(fphys, fmodel, fstate, delta, lam, g, iters, converged, mass, force, d_diag, plastic, d_m, c_k, dt,
+            lin_iters):
     """The state at the end of a converged step, hinge events and energy ledger included."""
     dim = fphys.dim
     x, rot = node_config(dim, fstate.x, fstate.rot, delta)
@@ -174,7 +175,8 @@ def _update(fphys, fmodel, fstate, delta, lam, g, iters, converged, mass, force,
     damping = fstate.damping_dissipation
     if fphys.dynamic and fphys.damping:
         v_mid = 0.5 * (v + fstate.v)
-        damping = damping + dt * (jnp.sum(fmodel.rayleigh_mass * mass * v_mid**2) + v_mid.reshape(-1) @ c_k @ v_mid.reshape(-1))
+        v_flat = v_mid.reshape(-1)
+        damping = damping + dt * (jnp.sum(fmodel.rayleigh_mass * mass * v_mid**2) + v_flat @ c_k.matvec(v_flat))
     work = fstate.external_work + jnp.sum(0.5 * (force + fstate.f_ext) * delta)
     reaction = jnp.where(fmodel.fixed, g.reshape(delta.shape), 0.0)
     errors = flag(~converged, ErrorBit.NEWTON_NOT_CONVERGED) | flag(
@@ -184,5 +186,6 @@ def _update(fphys, fmodel, fstate, delta, lam, g, iters, converged, mass, force,
         yield_value=jnp.where(mask, yv, 0.0), broken=fstate.broken, fracture_time=fstate.fracture_time,
         release_force=fstate.release_force, load_factor=lam, reaction=reaction, f_ext=force,
         kinetic=kinetic, elastic=elastic, event_energy=fstate.event_energy + elastic - before_events, plastic_dissipation=fstate.plastic_dissipation + dissipated,
-        damping_dissipation=damping, external_work=work, newton_iterations=iters)
+        damping_dissipation=damping, external_work=work, newton_iterations=iters,
+        linear_iterations=lin_iters)
     return new, errors

@@ -20,6 +20,8 @@ class FramePhysics(eqx.Module):
         control_dof: flat index (node·ndof + dof) of the displacement-controlled DOF, or -1.
         plasticity, geometric_nonlinearity, damping: which effects are traced at all.
         newton_max_iter, newton_fixed_iterations: equilibrium-iteration loop.
+        matrix_free: solve each iteration's linear system matrix-free by Krylov (True) or dense
+            LU (False); krylov_max_iter: the Krylov method's iteration cap per solve.
     """
 
     dim: int = eqx.field(static=True)
@@ -33,6 +35,8 @@ class FramePhysics(eqx.Module):
     damping: bool = eqx.field(static=True)
     newton_max_iter: int = eqx.field(static=True)
     newton_fixed_iterations: bool = eqx.field(static=True)
+    matrix_free: bool = eqx.field(static=True)
+    krylov_max_iter: int = eqx.field(static=True)
 
 
 class FrameModel(eqx.Module):
@@ -45,6 +49,8 @@ class FrameModel(eqx.Module):
     held DOFs ``fixed``. Loads: ``load_node``, ``load_values`` (N, N·m), piecewise-linear histories
     ``load_times``/``load_factors``, ``load_scaled`` (static: scaled by λ or dead). Displacement control: the
     controlled displacement at pseudo-time t is ``interp(t, control_times, control_values)``.
+    ``newton_tol``, ``krylov_tol``: relative tolerances of the equilibrium iterations and of the
+    matrix-free linear solve.
     """
 
     E: Float[Array, " el"]
@@ -77,6 +83,7 @@ class FrameModel(eqx.Module):
     rayleigh_mass: Float[Array, ""]
     rayleigh_stiffness: Float[Array, ""]
     newton_tol: Float[Array, ""]
+    krylov_tol: Float[Array, ""]
 
 
 class FrameState(eqx.Module):
@@ -104,6 +111,7 @@ class FrameState(eqx.Module):
             to the yield surface removes some; so kinetic + elastic + plastic_dissipation +
             damping_dissipation − event_energy ≤ external_work.
         newton_iterations: iterations the last step took.
+        linear_iterations: Krylov iterations the last step's linear solves took (0 when dense).
     """
 
     x: Float[Array, "nodes dim"]
@@ -128,3 +136,4 @@ class FrameState(eqx.Module):
     event_energy: Float[Array, ""]
     external_work: Float[Array, ""]
     newton_iterations: Int[Array, ""]
+    linear_iterations: Int[Array, ""]

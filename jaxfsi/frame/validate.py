@@ -7,6 +7,8 @@ import math
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
 
 from . import sections as sec
 
@@ -85,6 +87,13 @@ def _check_analysis(spec, dim, ndof, dt):
                          "elements)")
     if not _positive(dt):
         raise ValueError(f"scene.dt = {dt!r}: the time step (load-factor increment) must be positive")
+    if spec.linear_solver not in ("auto", "dense", "matrix_free"):
+        raise ValueError(f"frame.linear_solver = {spec.linear_solver!r}: use 'auto', 'dense' or 'matrix_free'")
+    for field in ("matrix_free_above", "krylov_max_iter"):
+        if not (isinstance(getattr(spec, field), int) and getattr(spec, field) > 0):
+            raise ValueError(f"frame.{field} = {getattr(spec, field)!r}: must be a positive integer")
+    if not (_positive(spec.krylov_tol) and spec.krylov_tol < 1):
+        raise ValueError(f"frame.krylov_tol = {spec.krylov_tol!r}: give a relative tolerance in (0, 1)")
     if not (_positive(spec.newmark_beta) and spec.newmark_gamma >= 0.5):
         raise ValueError("frame.newmark_gamma, newmark_beta: need γ ≥ 1/2 and β > 0 (default 5/6, 4/9)")
     if spec.rayleigh_mass < 0 or spec.rayleigh_stiffness < 0:
@@ -120,7 +129,7 @@ def check_spec(spec, *, dim: int, dt: float) -> None:
 
 
 @eqx.filter_jit
-def _elastic_stiffness(phys, model, state):
+def _elastic_blocks(phys, model, state):
     from .assembly import internal_forces, section_constants
 
     d_diag, _ = section_constants(phys, model)
@@ -128,17 +137,45 @@ def _elastic_stiffness(phys, model, state):
     return internal_forces(phys, model, state, d_m, jnp.zeros((phys.n_nodes, phys.ndof), d_diag.dtype))[1]
 
 
+def _stiffness(phys, blocks, conn):
+    """The assembled elastic stiffness as a scipy CSR matrix (host side; never dense)."""
+    nd = 2 * phys.ndof
+    idx = (conn[:, :, None] * phys.ndof + np.arange(phys.ndof)).reshape(-1, nd)
+    rows, cols = np.repeat(idx, nd, 1).reshape(-1), np.tile(idx, (1, nd)).reshape(-1)
+    n = phys.n_nodes * phys.ndof
+    return scipy.sparse.coo_matrix((blocks.reshape(-1), (rows, cols)), shape=(n, n)).tocsr()
+
+
+def _lowest_mode(kf):
+    """(λ_min / λ_max, eigenvector of λ_min) of a symmetric positive semi-definite matrix with unit
+    diagonal: dense for small ones; for large ones λ_max by its Gershgorin bound and λ_min by
+    shift-invert Lanczos (a sparse LU of kf + εI) with ε far below any structure's λ_min, so
+    that the lowest modes stay well separated after the inversion."""
+    if kf.shape[0] <= _DENSE_CHECK_LIMIT:
+        w, vec = np.linalg.eigh(kf.toarray())
+        return w[0] / w[-1], vec[:, 0]
+    w_max = float(np.max(np.asarray(abs(kf).sum(axis=1))))
+    w, vec = scipy.sparse.linalg.eigsh(kf, k=1, sigma=-1e-14 * w_max, which="LM")
+    return w[0] / w_max, vec[:, 0]
+
+
+_DENSE_CHECK_LIMIT = 3000  # free DOFs; above it the dense eigendecomposition costs seconds
+# λ_min / λ_max of a mechanism is rounding, ~1e-16; a sound frame's falls as (elements)⁻²
+# after the diagonal scaling (measured: 5e-8 at 300 DOFs, 3e-11 at 12k DOFs of a cantilever)
+_SINGULAR = 1e-13
+
+
 def check_mechanism(phys, model, state, *, n_user: int, names) -> None:
     """ValueError naming a DOF that moves freely when the initial elastic stiffness is singular
     (a static analysis of a mechanism has no solution; dynamic analyses allow free bodies)."""
-    k = np.asarray(_elastic_stiffness(phys, model, state), float)
+    k = _stiffness(phys, np.asarray(_elastic_blocks(phys, model, state), float), np.asarray(state.conn))
     free = np.flatnonzero(~np.asarray(model.fixed).reshape(-1))
-    kf = k[np.ix_(free, free)]
-    scale = 1.0 / np.sqrt(np.maximum(np.abs(np.diag(kf)), 1e-300))
-    w, vec = np.linalg.eigh(kf * scale[:, None] * scale[None, :])
-    if w[0] > 1e-10 * w[-1]:
+    kf = k[free][:, free]
+    scale = scipy.sparse.diags(1.0 / np.sqrt(np.maximum(np.abs(kf.diagonal()), 1e-300)))
+    ratio, mode = _lowest_mode((scale @ kf @ scale).tocsc())
+    if ratio > _SINGULAR:
         return
-    dof = free[int(np.argmax(np.abs(vec[:, 0])))]
+    dof = free[int(np.argmax(np.abs(mode)))]
     node, k_dof = divmod(int(dof), phys.ndof)
     where = f"node {node}" if node < n_user else f"interior node {node} of a member"
     raise ValueError(
