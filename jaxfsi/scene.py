@@ -83,11 +83,14 @@ class Polyline:
 
 @dataclasses.dataclass(frozen=True)
 class Mesh:
-    """A 3D wall: triangles ``faces`` (vertex indices) over ``vertices`` (m), each face ordered
-    counter-clockwise as seen from the fluid, so that its right-hand normal points into the fluid."""
+    """A 3D wall: planar faces, triangles or quads (3 or 4 indices into ``vertices``, m), each
+    ordered counter-clockwise as seen from the fluid, so that its right-hand normal points into the
+    fluid. Faces that share an edge share its two vertices (the mesh's edges and vertices are IERP
+    features). ``motion`` moves the whole mesh rigidly; ``None`` holds it fixed.
+    ``jaxfsi.walls.mesh.open_box`` makes an open-topped rectangular tank."""
 
     vertices: tuple[tuple[float, float, float], ...]
-    faces: tuple[tuple[int, int, int], ...]
+    faces: tuple[tuple[int, ...], ...]
     motion: WallMotion | None = None
 
 

@@ -1,4 +1,5 @@
-"""IERP wall model in 2D (paper §2(2), eqs. (7)–(11); DESIGN.md §4).
+"""IERP wall model in 2D (paper §2(2), eqs. (7)–(11); DESIGN.md §4), and the entry points that
+hand 3D meshes to :mod:`jaxfsi.walls.ierp3d` (chosen by the pytree type, a static property).
 
 Written in the "mirrored neighbour" form: polygon k reflects fluid particle j to
 ``M_k x_j``; because a reflection is an isometry, ``W(M_k x_i − x_j) = W(x_i − M_k x_j)`` and
@@ -22,9 +23,11 @@ import math
 import jax.numpy as jnp
 
 from ..sph.kernel import safe_norm
-from .types import Features, WallPhysics, WallState
-
-KIND_NONE, KIND_POLYGON, KIND_CONCAVE, KIND_CONVEX = 0, 1, 2, 3
+from . import ierp3d
+from .types import (
+    KIND_CONCAVE, KIND_CONVEX, KIND_NONE, KIND_POLYGON, Features, MeshFeatures, MeshState,
+    WallPhysics, WallState,
+)
 #: Corners within this angle (rad) of π are flat joints: no corner term, segments clipped.
 FLAT_TOLERANCE = 1.0e-3
 
@@ -43,6 +46,8 @@ def corner_angle(t_in, t_out):
 
 def features(physics: WallPhysics, walls: WallState) -> Features:
     """The per-step feature table (segments then corners) from the current vertex positions."""
+    if isinstance(walls, MeshState):
+        return ierp3d.features(physics, walls)
     x, v, acc = walls.vertices, walls.velocity, walls.acceleration
     a_idx, b_idx = walls.segments[:, 0], walls.segments[:, 1]
     seg_vec = x[b_idx] - x[a_idx]
@@ -92,14 +97,13 @@ def mirror(feat: Features, x_i, x_j):
         a_wall: wall acceleration there (m/s²).
         reflect_normal: the unit normal of the reflection for slip ghosts (zero for point mirrors).
     """
+    if isinstance(feat, MeshFeatures):
+        return ierp3d.mirror(feat, x_i, x_j)
     polygon = feat.kind == KIND_POLYGON
     corner = (feat.kind == KIND_CONCAVE) | (feat.kind == KIND_CONVEX)
 
     # Segment: crossing point of x_i → M x_j with the wall line, in the segment's coordinate.
-    d_i = jnp.dot(x_i - feat.origin, feat.normal)
-    d_j = jnp.dot(x_j - feat.origin, feat.normal)
-    in_front = (d_i > 0.0) & (d_j > 0.0)
-    denom = jnp.where(in_front, d_i + d_j, 1.0)
+    d_i, d_j, in_front, denom = ierp3d.plane_pair(feat.origin, feat.normal, x_i, x_j)
 
     def crossing_from(p):
         return (d_j * jnp.dot(x_i - p, feat.tangent) + d_i * jnp.dot(x_j - p, feat.tangent)) / denom
@@ -148,6 +152,8 @@ def clearance(feat: Features, x_i):
         v_wall: wall velocity at the nearest point (m/s).
         valid: whether the feature constrains x_i.
     """
+    if isinstance(feat, MeshFeatures):
+        return ierp3d.clearance(feat, x_i)
     polygon = feat.kind == KIND_POLYGON
     s = jnp.dot(x_i - feat.origin, feat.tangent)
     on_segment = polygon & (s >= 0.0) & (s <= feat.length)
@@ -163,11 +169,15 @@ def clearance(feat: Features, x_i):
 
 def nearest_point(feat: Features, x_i):
     """The point of the feature nearest to x_i: where eq. (25)'s force acts (m)."""
+    if isinstance(feat, MeshFeatures):
+        return ierp3d.nearest_point(feat, x_i)
     s = jnp.clip(jnp.dot(x_i - feat.origin, feat.tangent), 0.0, feat.length)
     return jnp.where(feat.kind == KIND_POLYGON, feat.origin + s * feat.tangent, feat.origin)
 
 
 def anchor_positions(walls: WallState):
     """Current anchor points on the walls (m)."""
+    if isinstance(walls, MeshState):
+        return ierp3d.anchor_positions(walls)
     f = walls.anchor_frac[:, None]
     return (1.0 - f) * walls.vertices[walls.anchor_v0] + f * walls.vertices[walls.anchor_v1]

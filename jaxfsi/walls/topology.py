@@ -18,6 +18,19 @@ import numpy as np
 from ..scene import Polyline, WallSpec
 
 
+def append_body(pts, motion, vertices: list, motion_of_vertex: list, motions: list) -> int:
+    """Append one wall body's vertices, each tagged with the body's motion (−1 for none, else its
+    index in ``motions``); returns the index of the body's first vertex."""
+    motion_id = -1
+    if motion is not None:
+        motion_id = len(motions)
+        motions.append(motion)
+    base = len(vertices)
+    vertices.extend(pts.tolist())
+    motion_of_vertex.extend([motion_id] * len(pts))
+    return base
+
+
 class Topology:
     """Plain numpy connectivity of a set of 2D polylines (host side only)."""
 
@@ -33,13 +46,7 @@ class Topology:
             pts = np.asarray(poly.vertices, dtype=float)
             if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
                 raise ValueError("walls.polygons[].vertices: give at least two (x, y) points")
-            motion_id = -1
-            if poly.motion is not None:
-                motion_id = len(motions)
-                motions.append(poly.motion)
-            base = len(vertices)
-            vertices.extend(pts.tolist())
-            motion_of_vertex.extend([motion_id] * len(pts))
+            base = append_body(pts, poly.motion, vertices, motion_of_vertex, motions)
             n = len(pts)
             last = n if poly.closed else n - 1
             for k in range(last):

@@ -1,9 +1,14 @@
-"""Static part, traced parameters and state of IERP polygon walls."""
+"""Static part, traced parameters and state of IERP polygon walls: 2D polylines (segments and
+corners) and 3D meshes (faces, edges and vertices)."""
 
 from __future__ import annotations
 
 import equinox as eqx
 from jaxtyping import Array, Bool, Float, Int
+
+#: Feature kinds (IERP, paper §2(2)): inactive, polygon (segment or face), concave corner (2D
+#: vertex, 3D edge or vertex; eq. 8), convex corner (eq. 9).
+KIND_NONE, KIND_POLYGON, KIND_CONCAVE, KIND_CONVEX = 0, 1, 2, 3
 
 
 class WallPhysics(eqx.Module):
@@ -104,3 +109,113 @@ class Features(eqx.Module):
     vel_b: Float[Array, "f d"]
     acc_a: Float[Array, "f d"]
     acc_b: Float[Array, "f d"]
+
+
+class MeshPhysics(eqx.Module):
+    """Static configuration of 3D mesh walls (DESIGN.md §2).
+
+    Attributes:
+        n_vertices, n_faces, n_edges, n_anchors: sizes of the wall arrays.
+        max_valence: most edges at one vertex (the width of ``MeshState.vertex_edges``).
+        candidate_capacity: feature slots per particle (overflow sets CANDIDATE_OVERFLOW).
+        moving: whether any wall has a prescribed motion.
+        slip: free-slip instead of no-slip ghost velocities.
+    """
+
+    n_vertices: int = eqx.field(static=True)
+    n_faces: int = eqx.field(static=True)
+    n_edges: int = eqx.field(static=True)
+    n_anchors: int = eqx.field(static=True)
+    max_valence: int = eqx.field(static=True)
+    candidate_capacity: int = eqx.field(static=True)
+    moving: bool = eqx.field(static=True)
+    slip: bool = eqx.field(static=True)
+
+    @property
+    def n_features(self) -> int:
+        return self.n_faces + self.n_edges + self.n_vertices
+
+
+class MeshState(eqx.Module):
+    """3D wall geometry and connectivity, traced so that beams can move, deform and re-mesh it.
+
+    Feature numbering: faces ``0 … F−1``, edges ``F … F+E−1``, vertices ``F+E … F+E+V−1``.
+
+    Attributes:
+        vertices, velocity, acceleration: (V, 3) positions (m), velocities (m/s), accelerations
+            (m/s²).
+        faces: (F, 4) vertex indices, counter-clockwise seen from the fluid; a triangle repeats
+            its last vertex.
+        face_edges: (F, 4) edge of each face side (side k joins corners k and k+1), −1 for the
+            missing fourth side of a triangle.
+        edges: (E, 2) vertex indices, lower first.
+        edge_faces: (E, 2) the faces sharing an edge, −1 where the edge bounds only one (an open
+            rim).
+        vertex_edges: (V, max_valence) edges at each vertex, padded with −1.
+        motion_of_vertex: (V,) which prescribed motion moves the vertex, −1 for none.
+        anchor_vertices, anchor_weights: (A, 4) anchors at Σ w X[v] (bilinear or barycentric).
+        anchor_features: (A, M) feature ids an anchor stands for (padded with n_features).
+        force: (n_features, 3) force the fluid exerts on each feature in the last step (N).
+        moment: (n_features, 3) moment of that force about the feature's origin (N·m).
+    """
+
+    vertices: Float[Array, "v 3"]
+    velocity: Float[Array, "v 3"]
+    acceleration: Float[Array, "v 3"]
+    faces: Int[Array, "f 4"]
+    face_edges: Int[Array, "f 4"]
+    edges: Int[Array, "e 2"]
+    edge_faces: Int[Array, "e 2"]
+    vertex_edges: Int[Array, "v k"]
+    motion_of_vertex: Int[Array, " v"]
+    anchor_vertices: Int[Array, "a 4"]
+    anchor_weights: Float[Array, "a 4"]
+    anchor_features: Int[Array, "a m"]
+    force: Float[Array, "n 3"]
+    moment: Float[Array, "n 3"]
+
+
+class MeshFeatures(eqx.Module):
+    """Per-step 3D IERP features (faces, edges, vertices), recomputed from the vertex positions.
+
+    Every feature carries ``B`` half-space bounds ``(y − bound_point)·bound_dir ≥ 0`` (closed) or
+    ``> 0`` (open): for faces they bound the crossing point of a pair (the face's clipped sides);
+    for edges slots 0–1 bound the pair's midpoint along the edge (clipped ends) and slots 2–3 each
+    particle (the wedge of a convex edge); for vertices they bound each particle (the cone of a
+    convex vertex).
+
+    Attributes:
+        kind: (F,) KIND_NONE, KIND_POLYGON (face), KIND_CONCAVE, KIND_CONVEX.
+        is_edge: (F,) whether the row is an edge (line mirror) rather than a vertex (point mirror).
+        origin: (F, 3) first face corner, edge start, or the vertex (m).
+        normal: (F, 3) face normal into the fluid; unit edge direction for edges.
+        length: (F,) edge length (m).
+        weight: (F,) kernel factor: 1 for faces and convex features, eq. (8) and its 3D
+            generalisation at concave edges and vertices.
+        corners: (F, 4, 3) face corners (edge: a, b, b, b; vertex: the vertex) (m).
+        is_quad: (F,) whether a face has four corners.
+        vel, acc: (F, 4, 3) velocity (m/s) and acceleration (m/s²) at the corners.
+        bound_point, bound_dir: (F, B, 3) the half-space bounds (m, unit).
+        bound_on: (F, B) whether a bound applies.
+        bound_closed: (F, B) ``≥`` rather than ``>`` (two faces split a flat joint exactly).
+        bound_each: (F, B) the bound tests each particle rather than the pair's crossing point or
+            midpoint.
+        side_on: (F, 4) whether a face side exists (the guard's "projects inside the face").
+    """
+
+    kind: Int[Array, " f"]
+    is_edge: Bool[Array, " f"]
+    origin: Float[Array, "f 3"]
+    normal: Float[Array, "f 3"]
+    length: Float[Array, " f"]
+    weight: Float[Array, " f"]
+    corners: Float[Array, "f 4 3"]
+    is_quad: Bool[Array, " f"]
+    vel: Float[Array, "f 4 3"]
+    acc: Float[Array, "f 4 3"]
+    bound_point: Float[Array, "f b 3"]
+    bound_dir: Float[Array, "f b 3"]
+    bound_on: Bool[Array, "f b"]
+    bound_closed: Bool[Array, "f b"]
+    bound_each: Bool[Array, "f b"]
+    side_on: Bool[Array, "f 4"]

@@ -1,0 +1,296 @@
+"""IERP wall model in 3D (paper §2(2), eqs. (7)–(9), and its ref. [9]; DESIGN.md §4).
+
+Same "mirrored neighbour" form as the 2D model (:mod:`jaxfsi.walls.ierp`): each feature k is an
+involutive isometry M_k, and eq. (7)'s ghost sum at iᵏ is a sum over the mirrored neighbours M_k x_j
+of i itself. The features of a mesh and their mirrors:
+
+* face: reflection in its plane. A pair counts when both particles are in front of the face and the
+  line from x_i to M x_j crosses the plane inside the face. The face runs on (is not clipped) past a
+  concave edge, where eq. (8)'s inclusion–exclusion expects the whole mirror; it is clipped at
+  convex, flat and open (rim) sides, so that a flat wall split into faces is counted once. The
+  crossing point is symmetric in i and j, which keeps the PPE operator symmetric.
+* edge of fluid dihedral angle θ: reflection through the edge line (a point mirror in the plane
+  normal to the edge). Concave (θ < π): eq. (8) in that plane, weight (2π − 3θ)/θ. Convex (θ > π):
+  eq. (9), for pairs whose particles both lie in the edge's wedge (their nearest wall point is on
+  the edge), which the edge's mirror maps behind both adjacent faces. Along the edge the pair's
+  midpoint must lie on the edge, except past an end that is a concave vertex (the edge runs on).
+* vertex: point reflection. Concave (a closed fan whose non-flat edges are all concave): weight
+  from the inclusion–exclusion of solid angles, see :func:`concave_vertex_weight`. Convex (all
+  non-flat edges convex): eq. (9), for pairs whose particles both lie in the vertex's cone (their
+  nearest wall point is the vertex), which its mirror maps behind all adjacent faces.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+
+from ..sph.kernel import safe_norm
+from .types import KIND_CONCAVE, KIND_CONVEX, KIND_NONE, KIND_POLYGON, MeshFeatures, MeshPhysics, MeshState
+
+#: Edges within this dihedral angle (rad) of π are flat: no edge term, faces split there.
+FLAT_TOLERANCE = 1.0e-3
+
+
+def _unit(v):
+    n, n_safe = safe_norm(v)
+    return v / n_safe[..., None], n
+
+
+def concave_edge_weight(theta):
+    """Eq. (8) in the plane normal to an edge: the fluid (θ), the two face mirrors (θ each) and the
+    edge's own mirror (weighted) cover the kernel's full angle 2π: w = (2π − 3θ)/θ."""
+    return (2.0 * math.pi - 3.0 * theta) / theta
+
+
+def concave_vertex_weight(omega, n_edges, edge_weight_sum):
+    """Kernel factor of a concave vertex's point mirror (the 3D generalisation of eq. (8)).
+
+    Near a concave vertex the fluid fills a polyhedral cone of solid angle Ω (sr). Every mirror is an
+    isometry that fixes the vertex, so each maps the fluid cone onto a cone of the same solid angle
+    Ω: the n faces (one plane between each pair of consecutive non-flat edges, n the number of
+    non-flat edges) give n Ω, the edges Σ_e w_e Ω, the vertex w_v Ω. Matching the ghost volume to
+    the wall region, i.e. fluid plus ghosts filling the full solid angle 4π of the kernel,
+
+        Ω (1 + n + Σ_e w_e + w_v) = 4π   ⇒   w_v = 4π/Ω − 1 − n − Σ_e w_e,
+
+    with Ω = Σ_e θ_e − (n − 2) π (the area of the spherical polygon whose interior angles are the
+    dihedral angles θ_e; flat edges add π and one side, and cancel). At a box corner (three 90°
+    edges, w_e = 1, Ω = π/2) w_v = 8 − 1 − 3 − 3 = 1: the eight octants, each counted once; there the
+    images tile the sphere and the kernel sum is exact. In 2D the same count gives eq. (8) itself.
+    """
+    return 4.0 * math.pi / omega - 1.0 - n_edges - edge_weight_sum
+
+
+def features(physics: MeshPhysics, walls: MeshState) -> MeshFeatures:
+    """The per-step feature table (faces, edges, vertices) from the current vertex positions."""
+    x, vel, acc = walls.vertices, walls.velocity, walls.acceleration
+    n_f, n_e, n_v = physics.n_faces, physics.n_edges, physics.n_vertices
+    n_bounds = max(4, physics.max_valence)
+    pi = math.pi
+
+    # Faces: plane, centroid.
+    c = x[walls.faces]
+    is_quad = walls.face_edges[:, 3] >= 0
+    n_raw = jnp.where(is_quad[:, None], jnp.cross(c[:, 2] - c[:, 0], c[:, 3] - c[:, 1]),
+                      jnp.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]))
+    normal, _ = _unit(n_raw)
+    centroid = jnp.where(is_quad[:, None], jnp.mean(c, axis=1), jnp.mean(c[:, :3], axis=1))
+
+    # Edges: direction, the in-face direction u into each adjacent face, the dihedral angle.
+    ea, eb = x[walls.edges[:, 0]], x[walls.edges[:, 1]]
+    t, length = _unit(eb - ea)
+    has = walls.edge_faces >= 0
+    owner = jnp.clip(walls.edge_faces, 0, n_f - 1)
+    w = centroid[owner] - ea[:, None, :]
+    u, _ = _unit(w - jnp.sum(w * t[:, None, :], -1, keepdims=True) * t[:, None, :])
+    two = has[:, 0] & has[:, 1]
+    phi = jnp.arctan2(jnp.linalg.norm(jnp.cross(u[:, 0], u[:, 1]), axis=-1),
+                      jnp.sum(u[:, 0] * u[:, 1], -1))
+    rises = jnp.sum(u[:, 1] * normal[owner[:, 0]], -1) > 0.0  # face 1 rises into face 0's fluid
+    theta = jnp.where(rises, phi, 2.0 * pi - phi)
+    e_concave = two & (theta < pi - FLAT_TOLERANCE)
+    e_convex = two & (theta > pi + FLAT_TOLERANCE)
+    e_flat = two & ~e_concave & ~e_convex
+    e_weight = jnp.where(e_concave, concave_edge_weight(jnp.where(e_concave, theta, 1.0)), 1.0)
+
+    # Vertices: classification by their edges, solid angle of a concave vertex.
+    ve = walls.vertex_edges
+    ve_ok = ve >= 0
+    vk = jnp.clip(ve, 0, n_e - 1)
+    closed = jnp.all(~ve_ok | two[vk], axis=1)
+    nonflat = ve_ok & (e_concave | e_convex)[vk]
+    n_nf = jnp.sum(nonflat, axis=1)
+    fan = closed & (n_nf >= 3)
+    v_concave = fan & jnp.all(~nonflat | e_concave[vk], axis=1)
+    v_convex = fan & jnp.all(~nonflat | e_convex[vk], axis=1)
+    omega = jnp.sum(jnp.where(nonflat, theta[vk], 0.0), axis=1) - (n_nf - 2) * pi
+    w_sum = jnp.sum(jnp.where(nonflat, e_weight[vk], 0.0), axis=1)
+    v_weight = jnp.where(v_concave, concave_vertex_weight(jnp.where(v_concave, omega, 1.0), n_nf,
+                                                          w_sum), 1.0)
+
+    # Face bounds: the crossing point must lie inside every clipped side. A side shared with a
+    # coplanar face is tested in the edge's own coordinates, ≥ 0 on one face and < 0 on the other,
+    # so that the two faces split the pairs exactly.
+    fe = walls.face_edges
+    fe_ok = fe >= 0
+    fk = jnp.clip(fe, 0, n_e - 1)
+    first = walls.edge_faces[fk, 0] == jnp.arange(n_f)[:, None]
+    f_dir = jnp.where(first[..., None], u[fk, 0], jnp.where(e_flat[fk][..., None], -u[fk, 0], u[fk, 1]))
+    f_bounds = (ea[fk], f_dir, fe_ok & ~e_concave[fk], first, jnp.zeros_like(first))
+
+    # Edge bounds: the midpoint within [a, b) at clipped ends; each particle in a convex wedge.
+    clip_lo = ~v_concave[walls.edges[:, 0]]
+    clip_hi = ~v_concave[walls.edges[:, 1]]
+    e_bounds = (
+        jnp.stack([ea, eb, ea, ea], axis=1),
+        jnp.stack([t, -t, -u[:, 0], -u[:, 1]], axis=1),
+        jnp.stack([clip_lo, clip_hi, e_convex, e_convex], axis=1),
+        jnp.stack([jnp.ones_like(two), jnp.zeros_like(two), jnp.zeros_like(two),
+                   jnp.zeros_like(two)], axis=1),
+        jnp.stack([jnp.zeros_like(two), jnp.zeros_like(two), two, two], axis=1),
+    )
+
+    # Vertex bounds: each particle on the far side of every edge direction (a convex cone).
+    other = jnp.where(walls.edges[vk, 0] == jnp.arange(n_v)[:, None], walls.edges[vk, 1],
+                      walls.edges[vk, 0])
+    e_out, _ = _unit(x[other] - x[:, None, :])
+    v_bounds = (
+        jnp.broadcast_to(x[:, None, :], e_out.shape), -e_out, ve_ok & v_convex[:, None],
+        jnp.zeros_like(ve_ok), jnp.ones_like(ve_ok),
+    )
+
+    def pad(arrays):
+        def one(a):
+            widths = [(0, 0)] * a.ndim
+            widths[1] = (0, n_bounds - a.shape[1])
+            return jnp.pad(a, widths)
+
+        return [one(a) for a in arrays]
+
+    bounds = [jnp.concatenate(parts) for parts in zip(pad(f_bounds), pad(e_bounds), pad(v_bounds))]
+
+    def corner_kind(concave, convex):
+        return jnp.where(concave, KIND_CONCAVE, jnp.where(convex, KIND_CONVEX, KIND_NONE))
+
+    def four(p):
+        return jnp.broadcast_to(p[:, None, :], (p.shape[0], 4, p.shape[-1]))
+
+    def edge_four(field):
+        a, b = field[walls.edges[:, 0]], field[walls.edges[:, 1]]
+        return jnp.stack([a, b, b, b], axis=1)
+
+    zeros = jnp.zeros((n_v, 3), x.dtype)
+    return MeshFeatures(
+        kind=jnp.concatenate([jnp.full((n_f,), KIND_POLYGON), corner_kind(e_concave, e_convex),
+                              corner_kind(v_concave, v_convex)]).astype(jnp.int32),
+        is_edge=jnp.concatenate([jnp.zeros(n_f, bool), jnp.ones(n_e, bool), jnp.zeros(n_v, bool)]),
+        origin=jnp.concatenate([c[:, 0], ea, x]),
+        normal=jnp.concatenate([normal, t, zeros]),
+        length=jnp.concatenate([jnp.zeros(n_f, x.dtype), length, jnp.zeros(n_v, x.dtype)]),
+        weight=jnp.concatenate([jnp.ones(n_f, x.dtype), e_weight, v_weight]),
+        corners=jnp.concatenate([c, edge_four(x), four(x)]),
+        is_quad=jnp.concatenate([is_quad, jnp.zeros(n_e + n_v, bool)]),
+        vel=jnp.concatenate([vel[walls.faces], edge_four(vel), four(vel)]),
+        acc=jnp.concatenate([acc[walls.faces], edge_four(acc), four(acc)]),
+        bound_point=bounds[0],
+        bound_dir=bounds[1],
+        bound_on=bounds[2],
+        bound_closed=bounds[3],
+        bound_each=bounds[4],
+        side_on=jnp.concatenate([fe_ok, jnp.zeros((n_e + n_v, 4), bool)]),
+    )
+
+
+def _passes(value, closed):
+    return jnp.where(closed, value >= 0.0, value > 0.0)
+
+
+def _face_weights(feat: MeshFeatures, y):
+    """Barycentric weights (4,) of a point y in a face's plane over its corners, clamped into the
+    face (a quad is split along its diagonal 0–2); linear, so rigid motions interpolate exactly."""
+    c, n = feat.corners, feat.normal
+    second = feat.is_quad & (jnp.dot(jnp.cross(c[2] - c[0], y - c[0]), n) > 0.0)
+    p, q, r = c[0], jnp.where(second, c[2], c[1]), jnp.where(second, c[3], c[2])
+    area = jnp.dot(jnp.cross(q - p, r - p), n)
+    area = jnp.where(jnp.abs(area) > 0.0, area, 1.0)
+    wp = jnp.maximum(jnp.dot(jnp.cross(q - y, r - y), n) / area, 0.0)
+    wq = jnp.maximum(jnp.dot(jnp.cross(r - y, p - y), n) / area, 0.0)
+    wr = jnp.maximum(jnp.dot(jnp.cross(p - y, q - y), n) / area, 0.0)
+    total = wp + wq + wr
+    total = jnp.where(total > 0.0, total, 1.0)
+    wp, wq, wr = wp / total, wq / total, wr / total
+    zero = jnp.zeros_like(wp)
+    return jnp.where(second, jnp.stack([wp, zero, wq, wr]), jnp.stack([wp, wq, wr, zero]))
+
+
+def _edge_weights(feat: MeshFeatures, y):
+    """Linear weights (4,) along an edge at the point of the edge nearest to y."""
+    f = jnp.clip(jnp.dot(y - feat.origin, feat.normal) / jnp.where(feat.length > 0, feat.length, 1.0),
+                 0.0, 1.0)
+    zero = jnp.zeros_like(f)
+    return jnp.stack([1.0 - f, f, zero, zero])
+
+
+def _corner_weights(feat: MeshFeatures, y):
+    """Interpolation weights over the corners at the point of the feature nearest to y."""
+    vertex = jnp.array([1.0, 0.0, 0.0, 0.0], y.dtype)
+    on_face = y - jnp.dot(y - feat.origin, feat.normal) * feat.normal
+    return jnp.where(feat.kind == KIND_POLYGON, _face_weights(feat, on_face),
+                     jnp.where(feat.is_edge, _edge_weights(feat, y), vertex))
+
+
+def plane_pair(origin, normal, x_i, x_j):
+    """Distances d_i, d_j (m) of a pair in front of a wall plane, whether both are in front, and
+    d_i + d_j safe to divide by (the crossing point of x_i → M x_j divides the pair d_j : d_i)."""
+    d_i = jnp.dot(x_i - origin, normal)
+    d_j = jnp.dot(x_j - origin, normal)
+    in_front = (d_i > 0.0) & (d_j > 0.0)
+    return d_i, d_j, in_front, jnp.where(in_front, d_i + d_j, 1.0)
+
+
+def mirror(feat: MeshFeatures, x_i, x_j):
+    """Mirror of neighbour j for one feature (a single row of :class:`MeshFeatures`); the same
+    returns as :func:`jaxfsi.walls.ierp.mirror`."""
+    face = feat.kind == KIND_POLYGON
+    corner = (feat.kind == KIND_CONCAVE) | (feat.kind == KIND_CONVEX)
+
+    d_i, d_j, in_front, denom = plane_pair(feat.origin, feat.normal, x_i, x_j)
+    mid = 0.5 * (x_i + x_j)
+    # Crossing point (faces) or midpoint (edges) of the pair against each bound, and each particle.
+    rel_i = jnp.sum((x_i - feat.bound_point) * feat.bound_dir, -1)
+    rel_j = jnp.sum((x_j - feat.bound_point) * feat.bound_dir, -1)
+    pair = jnp.where(face, (d_j * rel_i + d_i * rel_j) / denom, 0.5 * (rel_i + rel_j))
+    ok = jnp.where(feat.bound_each,
+                   _passes(rel_i, feat.bound_closed) & _passes(rel_j, feat.bound_closed),
+                   _passes(pair, feat.bound_closed))
+    inside = jnp.all(~feat.bound_on | ok)
+
+    weight = jnp.where(face, jnp.where(in_front & inside, 1.0, 0.0),
+                       jnp.where(corner & inside, feat.weight, 0.0))
+    along = feat.origin + jnp.dot(x_j - feat.origin, feat.normal) * feat.normal
+    x_m = jnp.where(face, x_j - 2.0 * d_j * feat.normal,
+                    jnp.where(feat.is_edge, 2.0 * along - x_j, 2.0 * feat.origin - x_j))
+    crossing = (d_j * x_i + d_i * x_j) / denom
+    at = jnp.where(face, crossing, mid)
+    cw = _corner_weights(feat, at)
+    v_wall = cw @ feat.vel
+    a_wall = cw @ feat.acc
+    reflect_normal = jnp.where(face, feat.normal, 0.0)
+    return weight, x_m, v_wall, a_wall, reflect_normal
+
+
+def clearance(feat: MeshFeatures, x_i):
+    """Distance from the wall of one feature to x_i, for the impermeability guard (as
+    :func:`jaxfsi.walls.ierp.clearance`): faces where x_i projects inside the face (signed distance
+    along the normal); convex edges and vertices inside their wedge or cone (distance to the edge
+    line or the vertex). Concave edges and vertices are covered by their faces."""
+    face = feat.kind == KIND_POLYGON
+    d = jnp.dot(x_i - feat.origin, feat.normal)
+    side = jnp.sum((x_i - feat.bound_point[:4]) * feat.bound_dir[:4], -1)
+    projects_inside = face & jnp.all(~feat.side_on | (side >= 0.0))
+
+    rel = jnp.sum((x_i - feat.bound_point) * feat.bound_dir, -1)
+    in_region = jnp.all(~(feat.bound_on & feat.bound_each) | (rel > 0.0))
+    s = jnp.dot(x_i - feat.origin, feat.normal)
+    on_edge = ~feat.is_edge | ((s >= 0.0) & (s <= feat.length))
+    foot = jnp.where(feat.is_edge, feat.origin + s * feat.normal, feat.origin)
+    r_vec = x_i - foot
+    r, r_safe = safe_norm(r_vec)
+    convex = (feat.kind == KIND_CONVEX) & in_region & on_edge
+
+    distance = jnp.where(face, d, r)
+    normal = jnp.where(face, feat.normal, r_vec / r_safe)
+    v_wall = _corner_weights(feat, x_i) @ feat.vel
+    return distance, normal, v_wall, projects_inside | convex
+
+
+def nearest_point(feat: MeshFeatures, x_i):
+    """The point of the feature nearest to x_i (clamped into a face): where eq. (25)'s force acts."""
+    return _corner_weights(feat, x_i) @ feat.corners
+
+
+def anchor_positions(walls: MeshState):
+    """Current anchor points on the walls (m)."""
+    return jnp.einsum("ak,akd->ad", walls.anchor_weights, walls.vertices[walls.anchor_vertices])

@@ -1,0 +1,191 @@
+"""3D IERP wall contributions (eqs. (7)–(9) on meshes; DESIGN.md §4): near faces, edges and vertices
+the fluid's kernel sum plus the mirrored contributions recovers the full-support value."""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxfsi.scene import Mesh, WallSpec
+from jaxfsi.sph import kernel
+from jaxfsi.walls import ierp
+from jaxfsi.walls.mesh import MeshTopology, mesh_walls, open_box
+from jaxfsi.walls.types import KIND_CONCAVE, KIND_CONVEX
+
+DX = 0.01
+H = 2.4 * DX
+#: Quadrature spacing of the test's fluid, finer than DX so that the sums measure the wall model
+#: rather than the lattice's ragged edge along slanted walls.
+FINE = DX / 8
+R = 0.06  # extent of the test walls: beyond the kernel support of every probe
+
+
+def _mesh(faces):
+    """A Mesh from faces given as (corner coordinates, wanted normal into the fluid): shared corners
+    become shared vertices, and each face is ordered so that its normal points into the fluid."""
+    verts, ids = [], []
+    for corners, normal in faces:
+        pts = [tuple(float(round(c, 12)) for c in p) for p in corners]
+        for p in pts:
+            if p not in verts:
+                verts.append(p)
+        c = np.asarray(pts)
+        if np.dot(np.cross(c[1] - c[0], c[2] - c[0]), normal) < 0:
+            pts = pts[::-1]
+        ids.append(tuple(verts.index(p) for p in pts))
+    return Mesh(vertices=tuple(verts), faces=tuple(ids))
+
+
+def _features(mesh):
+    topo = MeshTopology(WallSpec(polygons=(mesh,)), DX)
+    phys, state = mesh_walls(topo, candidate_capacity=8, slip=False, dtype=jnp.float64)
+    return eqx.filter_jit(ierp.features)(phys, state)
+
+
+def _lattice(probe):
+    """The fine lattice (offset FINE/2 from the coordinate planes) around the probe, reaching past
+    its kernel support."""
+    m = int(math.ceil(H / FINE)) + 1
+    base = np.floor(np.asarray(probe) / FINE)
+    g = np.stack(np.meshgrid(*[np.arange(-m, m + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    return (g + base + 0.5) * FINE
+
+
+def _n0():
+    g = _lattice((0.0, 0.0, 0.0)) - 0.5 * FINE
+    return float(np.sum(np.asarray(kernel.w(np.linalg.norm(g, axis=1), H, 3)) * FINE**3))
+
+
+@jax.jit
+def _sums(feats, pts, fluid, x_i):
+    """Σ V W and the first moment Σ V W (x_j − x_i)/h over the fluid points (``fluid`` 1) of the
+    lattice ``pts`` and all their mirrors."""
+
+    def one_feature(f):
+        feat = jax.tree.map(lambda a: a[f], feats)
+        weight, x_m, *_ = jax.vmap(lambda x_j: ierp.mirror(feat, x_i, x_j))(pts)
+        return weight * fluid, x_m
+
+    weight, x_m = jax.vmap(one_feature)(jnp.arange(feats.kind.shape[0]))
+    all_pts = jnp.concatenate([pts, x_m.reshape(-1, 3)])
+    wts = jnp.concatenate([fluid, weight.reshape(-1)])
+    w = wts * kernel.w(jnp.linalg.norm(all_pts - x_i, axis=1), H, 3) * FINE**3
+    return jnp.sum(w), jnp.sum(w[:, None] * (all_pts - x_i), axis=0) / H
+
+
+def _errors(mesh, keep, probes):
+    """Relative error of the kernel sum and the largest first-moment component at each probe."""
+    feats = _features(mesh)
+    n0 = _n0()
+    out = []
+    for p in probes:
+        pts = _lattice(p)
+        total, moment = _sums(feats, jnp.asarray(pts), jnp.asarray(keep(pts), float),
+                              jnp.asarray(p, float))
+        out.append((float(total) / n0 - 1.0, float(jnp.max(jnp.abs(moment)))))
+    return out
+
+
+def _floor(split):
+    """A floor z = 0 over [−R, R]², one quad, two quads (a flat joint at x = 0) or two triangles."""
+    up = (0, 0, 1)
+    a, b, c, d = (-R, -R, 0), (R, -R, 0), (R, R, 0), (-R, R, 0)
+    if split == "quad":
+        return _mesh([((a, b, c, d), up)])
+    if split == "quads":
+        m0, m1 = (0, -R, 0), (0, R, 0)
+        return _mesh([((a, m0, m1, d), up), ((m0, b, c, m1), up)])
+    return _mesh([((a, b, c), up), ((a, c, d), up)])
+
+
+F = FINE
+
+
+@pytest.mark.parametrize("split", ["quad", "quads", "triangles"])
+def test_flat_face_and_flat_joints_are_exact(split):
+    probes = [(0.5 * F, 0.5 * F, 0.5 * F), (-0.5 * F, 1.5 * F, 0.5 * F), (2.5 * F, -3.5 * F, 4.5 * F),
+              (0.5 * F, -0.5 * F, 9.5 * F)]
+    for err, moment in _errors(_floor(split), lambda p: p[:, 2] > 0, probes):
+        assert abs(err) < 1e-9 and moment < 1e-9, (split, err, moment)
+
+
+def test_90_degree_edge_is_exact():
+    """Floor x > 0 and wall x = 0 meeting along the y axis: a concave 90° edge, weight 1."""
+    mesh = _mesh([(((0, -R, 0), (R, -R, 0), (R, R, 0), (0, R, 0)), (0, 0, 1)),
+                  (((0, -R, 0), (0, R, 0), (0, R, R), (0, -R, R)), (1, 0, 0))])
+    feats = _features(mesh)
+    assert int(jnp.sum(feats.kind == KIND_CONCAVE)) == 1
+    probes = [(0.5 * F, 0.5 * F, 0.5 * F), (0.5 * F, -2.5 * F, 4.5 * F), (6.5 * F, 0.5 * F, 0.5 * F)]
+    keep = lambda p: (p[:, 0] > 0) & (p[:, 2] > 0)  # noqa: E731
+    for err, moment in _errors(mesh, keep, probes):
+        assert abs(err) < 1e-9 and moment < 1e-9, (err, moment)
+
+
+def test_box_corner_is_exact():
+    """The floor corner of an open box: three faces, three 90° edges and a concave vertex whose
+    solid-angle weight (ierp3d.concave_vertex_weight) is 1."""
+    mesh = open_box((0.0, 0.0, 0.0), (R, R, R))
+    feats = _features(mesh)
+    n_f, n_e = 5, 12
+    assert np.allclose(np.asarray(feats.weight[n_f + n_e : n_f + n_e + 4]), 1.0)
+    assert np.all(np.asarray(feats.kind[n_f + n_e : n_f + n_e + 4]) == KIND_CONCAVE)
+    probes = [(0.5 * F, 0.5 * F, 0.5 * F), (1.5 * F, 0.5 * F, 3.5 * F), (4.5 * F, 2.5 * F, 0.5 * F),
+              (8.5 * F, 8.5 * F, 8.5 * F)]
+    keep = lambda p: np.all((p > 0) & (p < R), axis=1)  # noqa: E731
+    for err, moment in _errors(mesh, keep, probes):
+        assert abs(err) < 1e-9 and moment < 1e-9, (err, moment)
+
+
+def _wedge_mesh(theta):
+    """Floor x > 0 and a second wall through the y axis at fluid dihedral angle θ."""
+    d = (math.cos(theta), 0.0, math.sin(theta))
+    n2 = (math.sin(theta), 0.0, -math.cos(theta))
+    far = tuple(R * c for c in d)
+    return _mesh([(((0, -R, 0), (R, -R, 0), (R, R, 0), (0, R, 0)), (0, 0, 1)),
+                  (((0, -R, 0), (0, R, 0), (far[0], R, far[2]), (far[0], -R, far[2])), n2)]), n2
+
+
+@pytest.mark.parametrize("degrees, bound", [(120, 0.07), (60, 0.16)])
+def test_other_concave_edges_are_bounded(degrees, bound):
+    """Eq. (8) in the plane normal to the edge is exact only where the mirrors tile the plane;
+    elsewhere the error is measured at 0.25 dx, dx and 2 dx from the edge on the bisector and
+    bounded (the 2D values, tests/test_ierp.py: 120° 5.4 %, 60° 14 %). Measured here: see
+    docs/walls3d.md."""
+    theta = math.radians(degrees)
+    mesh, n2 = _wedge_mesh(theta)
+    bis = np.array([math.cos(theta / 2), 0.0, math.sin(theta / 2)])
+    keep = lambda p: (p[:, 2] > 0) & (p @ np.asarray(n2) > 0.5 * F * 0.999)  # noqa: E731
+    probes = [r * bis + np.array([0, 0.5 * F, 0]) for r in (0.25 * DX, DX, 2.0 * DX)]
+    errors = [abs(e) for e, _ in _errors(mesh, keep, probes)]
+    assert max(errors) < bound, (degrees, errors)
+
+
+def test_convex_edge_and_vertex_are_bounded():
+    """Eq. (9) at a convex 270° edge (a step) and at a convex vertex (the outside corner of a
+    block): both particles in the feature's wedge or cone. As in 2D (24 % at a 270° corner) the
+    sum overshoots right at the tip. Measured excess: edge 21.5 % at the tip, 0.4 % and 3.4 % a
+    dx/2 away; vertex 40 % at the tip, 1 % on the diagonal dx/2 away and 16 % at the middle of an
+    edge. A known gap (docs/walls3d.md): the faces' and edges' ghosts overlap near the tip, which no
+    vertex weight can undo (the vertex's own share there is only 1/8)."""
+    step = _mesh([(((-R, -R, 0), (0, -R, 0), (0, R, 0), (-R, R, 0)), (0, 0, 1)),
+                  (((0, -R, 0), (0, R, 0), (0, R, -R), (0, -R, -R)), (1, 0, 0))])
+    feats = _features(step)
+    assert int(jnp.sum(feats.kind == KIND_CONVEX)) == 1
+    keep = lambda p: ~((p[:, 0] < 0) & (p[:, 2] < 0))  # noqa: E731
+    probes = [(0.5 * F, 0.5 * F, 0.5 * F), (-0.5 * F, 0.5 * F, 4.5 * F), (4.5 * F, 0.5 * F, 4.5 * F)]
+    edge_errors = [abs(e) for e, _ in _errors(step, keep, probes)]
+    assert max(edge_errors) < 0.25, edge_errors
+
+    o = (0.0, 0.0, 0.0)
+    block = _mesh([((o, (-R, 0, 0), (-R, -R, 0), (0, -R, 0)), (0, 0, 1)),
+                   ((o, (-R, 0, 0), (-R, 0, -R), (0, 0, -R)), (0, 1, 0)),
+                   ((o, (0, -R, 0), (0, -R, -R), (0, 0, -R)), (1, 0, 0))])
+    feats = _features(block)
+    assert int(jnp.sum(feats.kind == KIND_CONVEX)) == 4  # three edges and the vertex
+    keep = lambda p: ~np.all(p < 0, axis=1)  # noqa: E731
+    probes = [(0.5 * F, 0.5 * F, 0.5 * F), (4.5 * F, 4.5 * F, 4.5 * F), (-4.5 * F, -4.5 * F, 0.5 * F)]
+    vertex_errors = [abs(e) for e, _ in _errors(block, keep, probes)]
+    assert max(vertex_errors) < 0.45, vertex_errors
