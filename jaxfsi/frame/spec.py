@@ -159,8 +159,11 @@ class FrameSpec:
             the assembled tangent), "matrix_free" (block-Jacobi preconditioned CG in 2D, BiCGStab
             in 3D, on element blocks; memory linear in the elements) or "auto": matrix-free when
             the frame has more than ``matrix_free_above`` elements (spare slots included).
-        matrix_free_above: the size (elements) above which "auto" goes matrix-free. The dense
-            tangent of a 3D frame of 1000 elements already takes 0.3 GB and its LU ~1e11 flop.
+        matrix_free_above: the size (elements) above which "auto" goes matrix-free. Measured on
+            3D grid frames in dynamics (benchmarks/frame_throughput.py, 2 cores): the matrix-free
+            step is 2× faster at 16 elements, 8× at 84 and 10× at 320; below 100 elements the
+            dense LU costs milliseconds and has no iteration cap (the robust choice for static
+            analyses at collapse). A dense 3D tangent of 1000 elements takes 0.3 GB.
         krylov_tol: relative residual tolerance of the matrix-free solve (max norm, after
             diagonal scaling); krylov_max_iter: its cap per solve. A solve that misses the
             tolerance sets ``ErrorBit.CG_NOT_CONVERGED``.
@@ -188,7 +191,7 @@ class FrameSpec:
     newton_tol: float = 1.0e-9
     newton_fixed_iterations: bool = False
     linear_solver: Literal["auto", "dense", "matrix_free"] = "auto"
-    matrix_free_above: int = 1000
+    matrix_free_above: int = 100
     krylov_tol: float = 1.0e-10
     krylov_max_iter: int = 2000
     spare_nodes: int = 0
