@@ -4,7 +4,10 @@ Two cases, each run through ``jf.run`` with one setting changed at a time from a
 
 * **hydrostatic** (``jf.scenes.hydrostatic``, still water H = W = 0.3 m): the floor load error
   |p̄_bottom / ρgH − 1| (p_bottom averaged over the last 0.2 s, or the last fifth of a shorter run) and the
-  fitted-gradient error |−(∂p/∂y) / ρg − 1| (least squares over the interior particles at the end);
+  fitted-gradient error |−(∂p/∂y) / ρg − 1| (least squares over the interior particles at the end) and the RMS
+  deviation of the particle pressures from ρg(y_s − y) over ρgH, y_s dx/2 above the free-surface particles (where
+  the PPE holds p = 0). The floor load is fixed by equilibrium once the water is still, so it mostly measures how
+  still the water is; the profile is the discriminating one;
 * **dam break** (``jf.scenes.dam_break``, column L × 2L, L = 0.4 m, to T = t·sqrt(2g/L) = 3): the mean relative
   front error |Z/L − MPS| / MPS over the Koshizuka & Oka MPS points with 0 < T ≤ 3
   (``shared/reference/dam_break_front.csv`` beside the repository), and the signed error against the
@@ -76,15 +79,20 @@ def scene_for(case: str, s: Setting, t_hydrostatic: float) -> jf.Scene:
     return scene.replace(dt=dt, numerics=dataclasses.replace(scene.numerics, cg_tol=s.cg_tol))
 
 
-def hydrostatic_errors(result) -> dict:
-    """Floor-load and fitted-gradient errors of a still-water run (relative, dimensionless)."""
+def hydrostatic_errors(result, dx: float) -> dict:
+    """Floor-load, fitted-gradient and pressure-profile errors of a still-water run at spacing ``dx`` (m),
+    relative."""
     t, p_bottom = result.series["t"], result.series["p_bottom"]
     late = t >= t[-1] - min(0.2, 0.2 * t[-1]) - 1e-9
     fl = result.state.fluid
     x, p, interior = np.asarray(fl.x), np.asarray(fl.p), ~np.asarray(fl.surface) & np.asarray(fl.mask)
     slope = np.polyfit(x[interior, 1], p[interior], 1)[0]
+    real, surface = np.asarray(fl.mask), np.asarray(fl.surface) & np.asarray(fl.mask)
+    y_s = float(np.median(x[surface, 1])) + 0.5 * dx
+    exact = RHO * G * np.maximum(y_s - x[real, 1], 0.0)
     return dict(p_bottom_error=abs(float(np.mean(p_bottom[late])) / (RHO * G * DEPTH) - 1.0),
-                gradient_error=abs(-float(slope) / (RHO * G) - 1.0))
+                gradient_error=abs(-float(slope) / (RHO * G) - 1.0),
+                profile_error=float(np.sqrt(np.mean((p[real] - exact) ** 2))) / (RHO * G * DEPTH))
 
 
 def dam_break_errors(result, reference) -> dict:
@@ -110,7 +118,7 @@ def run_one(case: str, s: Setting, t_hydrostatic: float, reference) -> dict:
     s_ = result.summary
     row.update(particles=s_["particles"], steps=s_["steps"], compile_s=s_["compile_s"], run_s=s_["run_s"],
                cg_iterations_max=s_["cg_iterations_max"], errors=s_["errors"])
-    row.update(hydrostatic_errors(result) if case == "hydrostatic" else dam_break_errors(result, reference))
+    row.update(hydrostatic_errors(result, scene.fluid.dx) if case == "hydrostatic" else dam_break_errors(result, reference))
     return row
 
 
@@ -184,14 +192,15 @@ def markdown(table: dict[str, list[dict]], metrics: dict[str, str]) -> str:
                 lines.append(f"| {sweep} | {label(sweep, r)} | failed: {r['failed'][:80]} |"
                              + " |" * (len(head) - 3))
                 continue
-            values = [f"{100 * r[m]:.2f} %" for m in metrics]
+            values = [f"{100 * r[m]:.2g} %" for m in metrics]
             lines.append(f"| {sweep} | {label(sweep, r)} | {r['particles']} | {r['steps']} | "
                          f"{r['compile_s']:.1f} | {r['run_s']:.1f} | " + " | ".join(values) + " |")
     return "\n".join(lines)
 
 
 METRICS = {
-    "hydrostatic": {"p_bottom_error": "|p_bottom / ρgH − 1|", "gradient_error": "|∂p/∂y / ρg − 1|"},
+    "hydrostatic": {"p_bottom_error": "|p_bottom / ρgH − 1|", "gradient_error": "|∂p/∂y / ρg − 1|",
+                    "profile_error": "RMS(p − ρg(y_s − y)) / ρgH"},
     "dam_break": {"front_error": "mean |Z/L − MPS| / MPS, T ≤ 3"},
 }
 

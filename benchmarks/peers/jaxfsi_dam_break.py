@@ -54,10 +54,12 @@ def main(argv=None):
     t_end, save_dt = args.T_end / Tfac, args.save_dT / Tfac
     scene = jf.scenes.dam_break(dim=2, width=L, dx=dx)
 
+    # Other jobs on a shared machine slow the wall clock; the load before and the CPU time used say how much.
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as out:
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         result = jf.run(scene, t_end=t_end, save_dt=save_dt, out=out)
-        total_s = time.perf_counter() - t0
+        total_s, cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
         shared = [_shared_front(read_frame(result.out / "output.h5", i), dx)
                   for i in range(len(result.series["t"]))]
     summary = dict(result.summary)
@@ -70,7 +72,7 @@ def main(argv=None):
         "n_across_L": args.n, "dx_over_L": 1.0 / args.n, "width_m": L, "n_fluid": n_fluid, "n_total": n_fluid,
         "steps": steps, "t_end": t_sim, "T_end": t_sim * Tfac, "compile_s": compile_s,
         "compile_note": "result.summary['compile_s']: ahead-of-time compile of the chunk of steps",
-        "wall_s": wall_s, "total_s": total_s,
+        "wall_s": wall_s, "total_s": total_s, "cpu_s_total": cpu_s, "load_average_1min_before": load,
         **rates(n_fluid, steps, wall_s, t_sim),
         "front_definition": "shared (_front.surge_front) on the saved frames; Z_over_L_probe: jaxfsi's 'front' probe",
         "T": (t * Tfac).tolist(), "Z_over_L": (np.asarray(shared) / L).tolist(),
