@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -157,25 +158,38 @@ def label(sweep: str, s: dict) -> str:
             "dt": f"dt {s['dt_fraction']:g} CFL", "dtype": s["dtype"]}[sweep]
 
 
-def plot(case: str, table: dict[str, list[dict]], metrics: dict[str, str], path: Path, title: str) -> None:
-    """Error against run time, one panel per metric, markers per sweep, the Pareto front as a line."""
+def plot(table: dict[str, list[dict]], base: Setting, metrics: dict[str, str], path: Path, title: str) -> None:
+    """Error against run time, one panel per metric: the base once, each sweep's other settings with their own
+    marker, and the Pareto front as a line."""
     fig, axes = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 4.2), squeeze=False)
     for ax, (metric, name) in zip(axes[0], metrics.items()):
-        points = {}  # one point per distinct setting: the base appears in every sweep
+        points = {}
         for k, (sweep, rows) in enumerate(table.items()):
-            ok = [r for r in rows if "failed" not in r]
-            ax.loglog([r["run_s"] for r in ok], [r[metric] for r in ok], "osD^"[k], color=f"C{k}", mfc="none",
-                      label=sweep)
-            for r in ok:
+            legend = sweep
+            for r in rows:
+                if "failed" in r:
+                    continue
+                setting = Setting(r["across"], r["cg_tol"], r["dt_fraction"], r["dtype"])
+                points[setting] = (r["run_s"], r[metric])
+                if setting == base:
+                    continue
+                ax.loglog(r["run_s"], r[metric], "osD^"[k], color=f"C{k}", mfc="none", label=legend)
+                legend = None
                 ax.annotate(label(sweep, r), (r["run_s"], r[metric]), fontsize=7, xytext=(3, 3),
                             textcoords="offset points")
-                points[(r["across"], r["cg_tol"], r["dt_fraction"], r["dtype"])] = (r["run_s"], r[metric])
+        if base in points:
+            ax.loglog(*points[base], "*", color="k", ms=9, label=f"base: {base.across} across, tol "
+                      f"{base.cg_tol:.0e}, dt {base.dt_fraction:g} CFL, {base.dtype}")
         if points:
             ax.loglog(*zip(*pareto(list(points.values()))), "-", color="k", lw=0.8, alpha=0.6,
                       label="Pareto front")
+        # Plain numbers with a subset of minor labels: the ranges here span one or two decades.
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_formatter(matplotlib.ticker.LogFormatter(labelOnlyBase=False))
+            axis.set_minor_formatter(matplotlib.ticker.LogFormatter(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
         ax.set(xlabel="run time (s, compile excluded)", ylabel=name)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -233,14 +247,16 @@ def main(argv=None):
                 if s not in done:
                     print(f"[accuracy_vs_cost] {case}: {s}", flush=True)
                     done[s] = run_one(case, s, t_hydrostatic, reference)
+                    print("   ", {k: v for k, v in done[s].items() if k.endswith(("_s", "error", "failed"))},
+                          flush=True)
             table[sweep] = [done[s] for s in settings]
         orders = {m: convergence_order(table["spacing"], m) for m in METRICS[case]}
         md = markdown(table, METRICS[case])
         print(f"\n{case}:\n{md}\nobserved order in dx: "
               + ", ".join(f"{m} {'—' if o is None else f'{o:.2f}'}" for m, o in orders.items()) + "\n")
         png = RESULTS / f"accuracy_vs_cost_{case}{suffix}.png"
-        plot(case, table, METRICS[case], png, f"{case}: error against run time ({info['cpus']} CPUs, "
-             f"jax {info['jax']} {info['backend']})")
+        plot(table, Setting(across=base_across, **BASE), METRICS[case], png,
+             f"{case}: error against run time ({info['cpus']} CPUs, jax {info['jax']} {info['backend']})")
         report["cases"][case] = {"sweeps": table, "convergence_order": orders, "table_markdown": md,
                                  "plot": png.name}
     out = RESULTS / f"accuracy_vs_cost{suffix}.json"

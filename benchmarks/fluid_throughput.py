@@ -8,6 +8,7 @@ memory is its own):
 * run time per step: the median over ``--repeats`` timed chunks (after one untimed warm-up chunk), each chunk
   going on from the last, so the timings cover the first (1 + repeats) · steps steps after the release;
 * particle-steps per second, CG iterations per step (every step of the timed chunks), peak resident memory;
+* a size whose neighbour or candidate list overflowed is timed again with larger capacities;
 
 then the exponent b of the fit time per step ∝ N^b over the sizes.
 
@@ -22,6 +23,7 @@ Writes ``benchmarks/results/fluid_throughput[_3d].json`` and prints a markdown t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -43,6 +45,9 @@ WIDTH = 0.4
 #: Target particle counts per dimension; --quick takes the first QUICK[dim] of them.
 SIZES = {2: (2500, 10000, 40000), 3: (10000, 40000)}
 QUICK = {2: 2, 3: 1}
+#: Error bits a larger capacity cures, and how many times the capacities may grow.
+OVERFLOW = jf.ErrorBit.NEIGHBOUR_OVERFLOW | jf.ErrorBit.CANDIDATE_OVERFLOW
+MAX_GROWTH = 3
 #: Particles across L of the coarse scene that sets the particles-per-across³ scaling.
 PROBE_ACROSS = 4
 
@@ -83,10 +88,17 @@ def chunk(physics, model, state, n_steps: int):
     return jax.lax.scan(body, state, None, length=n_steps)
 
 
-def measure(dim: int, across: int, steps: int, repeats: int) -> dict:
-    """Compile, warm up and time one size (see the module docstring)."""
+def roomier(scene, growth: int):
+    """``scene`` with larger neighbour and candidate capacities (``growth`` = 0 leaves it as it is)."""
+    numerics = scene.numerics
+    return scene.replace(numerics=dataclasses.replace(
+        numerics, neighbour_capacity_multiplier=numerics.neighbour_capacity_multiplier + 0.3 * growth,
+        candidate_capacity=numerics.candidate_capacity * 2**growth))
+
+
+def time_chunks(scene, steps: int, repeats: int) -> dict:
+    """Build, compile, warm up and time ``scene`` (see the module docstring)."""
     t0 = time.perf_counter()
-    scene = dam_break(dim, across)
     physics, model, state = jf.build(scene)
     build_s = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -103,13 +115,23 @@ def measure(dim: int, across: int, steps: int, repeats: int) -> dict:
     s_per_step = statistics.median(times) / steps
     memory = jax.devices()[0].memory_stats() or {}
     return dict(
-        dim=dim, across=across, dx=scene.fluid.dx, particles=n, dt=scene.dt, steps_per_chunk=steps,
-        repeats=repeats, steps_timed=steps * repeats, t_end=float(state.t), build_s=build_s,
-        compile_s=compile_s, chunk_s=times, s_per_step=s_per_step, particle_steps_per_s=n / s_per_step,
+        dim=scene.dim, dx=scene.fluid.dx, particles=n, dt=scene.dt, steps_per_chunk=steps, repeats=repeats,
+        steps_timed=steps * repeats, t_end=float(state.t), build_s=build_s, compile_s=compile_s,
+        chunk_s=times, s_per_step=s_per_step, particle_steps_per_s=n / s_per_step,
         cg_iterations_per_step=float(np.mean(cg)), cg_iterations_max=int(np.max(cg)),
         peak_rss_mb=peak_rss_mb(), device_peak_bytes=memory.get("peak_bytes_in_use"),
-        errors=jf.ErrorBit(int(state.errors)).name,
+        errors=jf.ErrorBit(int(state.errors)),
     )
+
+
+def measure(dim: int, across: int, steps: int, repeats: int) -> dict:
+    """:func:`time_chunks` at ``across`` particles over L; a run whose neighbour or candidate list
+    overflowed (pairs were dropped, so the timing is not that of the scene) is repeated with more room."""
+    for growth in range(MAX_GROWTH + 1):
+        row = time_chunks(roomier(dam_break(dim, across), growth), steps, repeats)
+        if not row["errors"] & OVERFLOW:
+            break
+    return dict(row, across=across, capacity_growth=growth, errors=row["errors"].name)
 
 
 def measure_in_subprocess(dim: int, across: int, steps: int, repeats: int) -> dict:
