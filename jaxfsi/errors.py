@@ -31,7 +31,7 @@ RECOVERABLE = ErrorBit.NEIGHBOUR_OVERFLOW | ErrorBit.CANDIDATE_OVERFLOW | ErrorB
 _STAGE_OF = {
     ErrorBit.NEIGHBOUR_OVERFLOW: "neighbour update (fluid-fluid list)",
     ErrorBit.CANDIDATE_OVERFLOW: "neighbour update (particle-polygon candidates)",
-    ErrorBit.CG_NOT_CONVERGED: "pressure Poisson solve (CG)",
+    ErrorBit.CG_NOT_CONVERGED: "linear solve (the PPE's CG, or the frame's matrix-free Krylov solve)",
     ErrorBit.NEWTON_NOT_CONVERGED: "frame equilibrium iterations (Newmark/Newton)",
     ErrorBit.NAN: "state update (NaN or Inf in positions, velocities or pressure)",
     ErrorBit.PARTICLE_ESCAPE: "position update (a particle left the domain)",

@@ -1,0 +1,83 @@
+"""Hard fluid cases that must stay stable: float32 runs and time steps at 0.9× the stated limits.
+
+Each asserts, from the energy ledger and the final state: no NaN/Inf and no error bit; kinetic +
+potential energy never above its initial value (still walls do no work) beyond a stated
+tolerance; no particle lost or through a wall; pressure below a justified bound at every frame.
+"""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxfsi as jf
+from jaxfsi.build import COURANT, VISCOUS, expected_speed
+from jaxfsi.probes import Probe
+
+RHO, G = 1000.0, 9.81
+
+
+class PeakPressure(Probe):
+    """Largest particle pressure (Pa)."""
+
+    def __call__(self, physics, model, state):
+        return jnp.max(jnp.where(state.fluid.mask, state.fluid.p, -jnp.inf))
+
+
+def _at_limit(scene, fraction=0.9):
+    """The scene with dt at ``fraction`` of the smaller of its CFL and viscous limits."""
+    spec = scene.fluid
+    limits = [COURANT * spec.dx / expected_speed(spec, scene.gravity)]
+    if spec.viscosity > 0:
+        limits.append(VISCOUS * spec.dx**2 / spec.viscosity)
+    return scene.replace(dt=fraction * min(limits),
+                         probes=scene.probes + (PeakPressure(name="peak_pressure"),))
+
+
+def _assert_hard(result, n_particles, box, energy_scale, pressure_bound):
+    state = result.state
+    assert int(state.errors) == 0, jf.errors.describe(int(state.errors))
+    x = np.asarray(state.fluid.x)
+    assert np.all(np.isfinite(x)) and np.all(np.isfinite(np.asarray(state.fluid.p)))
+    assert int(np.sum(np.asarray(state.fluid.mask))) == n_particles
+    (x0, y0), (x1, _) = box
+    assert np.all(x[:, 0] > x0) and np.all(x[:, 0] < x1) and np.all(x[:, 1] > y0)
+    assert float(state.energy.peak_excess) <= energy_scale
+    assert np.max(result.series["peak_pressure"]) < pressure_bound
+
+
+@pytest.mark.parametrize("dtype, viscosity", [("float32", 1.0e-6), ("float64", 1.0e-2)])
+def test_dam_break_at_the_step_limit(dtype, viscosity):
+    """20 across L to T = 3: float32 at 0.9× the CFL limit (on 2·sqrt(2gL)), and a viscous liquid
+    (ν = 0.01 m²/s) at 0.9× the viscous limit, which then binds."""
+    width, dx = 0.1, 0.005
+    scene = _at_limit(jf.scenes.dam_break(width=width, dx=dx, dtype=dtype, viscosity=viscosity))
+    result = jf.run(scene, save_dt=scene.t_end / 40, progress=False)
+    releasable = RHO * 2 * width**2 * G * width  # the column's centre falls from L (J/m)
+    impact = RHO * 2.0 * G * 2 * width  # ρ u², u = sqrt(2 g · 2L) the free-fall speed of the top
+    # Energy: 0.5 % of the releasable energy covers float32 round-off of the ledger's sums.
+    # Pressure: the flow's own scale is ρu² (hydrostatic at the start is 0.5 ρu²), but single
+    # particles colliding at the surge front spike higher for one frame — measured 2.7 ρu²
+    # (float64) and 5.6 ρu² (float32) at this size, a known gap (pressure noise at the front).
+    # 10 ρu² therefore bounds the spikes, not the physics; a blow-up exceeds it by orders.
+    _assert_hard(result, 2 * 20**2, ((0.0, 0.0), (5 * width, 0.0)), 0.005 * releasable,
+                 10.0 * impact)
+    z = result.series["front"] / width
+    T = result.series["t"] * math.sqrt(2 * G / width)
+    assert T[-1] >= 3.0 - 1e-6 and np.all(np.diff(z) >= -0.5 * dx / width)  # the front never recedes
+
+
+def test_still_water_float32():
+    """2,000 steps of still water in float32 (operators in float32, PPE in float64)."""
+    depth = 0.1
+    scene = jf.scenes.hydrostatic(depth=depth, width=0.1, dx=0.01, dtype="float32")
+    scene = _at_limit(scene).replace(probes=scene.probes + (PeakPressure(name="peak_pressure"),))
+    scene = scene.replace(t_end=2000 * scene.dt)
+    result = jf.run(scene, save_dt=scene.t_end / 20, progress=False)
+    assert result.state.fluid.x.dtype == jnp.float32
+    # Peak speed below 1 % of sqrt(gH); energy excess below 1e-5 of ρgH·H·W (float32 round-off of
+    # a sum of 100 terms of ~ρgH·dx² each); pressure below 2 ρgH (hydrostatic is 1 at the floor).
+    assert np.max(result.series["peak_speed"]) < 0.01 * math.sqrt(G * depth)
+    _assert_hard(result, 100, ((0.0, 0.0), (0.1, 0.0)), 1e-5 * RHO * G * depth**3,
+                 2.0 * RHO * G * depth)
