@@ -8,7 +8,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from . import scenes  # noqa: E402
+from . import reference, scenes  # noqa: E402
 from .build import build  # noqa: E402
 from .errors import ErrorBit  # noqa: E402
 from .scene import (  # noqa: E402
@@ -20,5 +20,6 @@ from .walls.motion import piston  # noqa: E402
 
 __all__ = [
     "ErrorBit", "FluidBlock", "FluidSpec", "Mesh", "Numerics", "Polyline", "Result", "Scene",
-    "SimulationError", "WallMotion", "WallSpec", "build", "piston", "run", "scenes", "simulate",
+    "SimulationError", "WallMotion", "WallSpec", "build", "piston", "reference", "run", "scenes",
+    "simulate",
 ]

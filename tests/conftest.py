@@ -11,4 +11,5 @@ _cache = Path(os.environ.get("JAXFSI_TEST_CACHE", Path(__file__).resolve().paren
 jax.config.update("jax_compilation_cache_dir", str(_cache))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
-REFERENCE = Path(__file__).resolve().parent.parent.parent / "shared" / "reference"
+#: Reference data shipped with the package (copies of the project's validation data set).
+REFERENCE = Path(jaxfsi.__file__).resolve().parent / "data"

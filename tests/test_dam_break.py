@@ -6,23 +6,17 @@ T ≤ 3 at 40 particles across L. The experiments lag instant-release simulation
 gate takes time to lift), so the deviation from them is reported, never tuned to.
 """
 
-import csv
-
 import numpy as np
 import pytest
 
 import jaxfsi as jf
-from conftest import REFERENCE
 
 G = 9.81
 WIDTH, ACROSS = 0.4, 40
 
 
 def _reference(source):
-    rows = [r for r in csv.reader(open(REFERENCE / "dam_break_front.csv"))
-            if r and not r[0].startswith("#") and r[0] == source]
-    t, z = np.array([[float(r[1]), float(r[2])] for r in rows]).T
-    return t, z
+    return jf.reference.dam_break_front()[source]
 
 
 @pytest.fixture(scope="module")
