@@ -104,10 +104,15 @@ class WallSpec:
 
 @dataclasses.dataclass(frozen=True)
 class Numerics:
-    """Solver controls. Iteration caps and capacities are static (they set array shapes)."""
+    """Solver controls. Iteration caps and capacities are static (they set array shapes).
+
+    ``cg_maxiter`` only caps a failing solve (CG stops at ``cg_tol``): Jacobi-CG needs about
+    3·sqrt(N) iterations on N particles (measured 138 at 2.5k, 258 at 10k, 494 at 40k), so the
+    default leaves room up to about 400k particles; a run that hits it stops with CG_NOT_CONVERGED.
+    """
 
     cg_tol: float = 1.0e-8
-    cg_maxiter: int = 500
+    cg_maxiter: int = 2000
     neighbour_skin: float = 0.3
     neighbour_capacity_multiplier: float = 1.3
     candidate_capacity: int = 8
