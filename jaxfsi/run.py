@@ -101,9 +101,11 @@ def _summary(scene, state, series, timings, n_steps, reallocations, compile_s):
         n = int(np.sum(np.asarray(state.fluid.mask)))
         out["particles"] = n
         out["particle_steps_per_s"] = n * n_steps / max(sum(timings), 1e-12)
-        if "cg_iterations" in series:
-            out["cg_iterations_mean"] = float(np.mean(series["cg_iterations"]))
-            out["cg_iterations_max"] = float(np.max(series["cg_iterations"]))
+        if "cg_iterations" in series and len(series["cg_iterations"]) > 1:
+            # The frame at t = 0 has had no solve; later frames hold each chunk's last solve.
+            solved = series["cg_iterations"][1:]
+            out["cg_iterations_mean"] = float(np.mean(solved))
+            out["cg_iterations_max"] = float(np.max(solved))
     for key, values in series.items():
         if key != "t" and len(values):
             out[f"final_{key}"] = float(values[-1])
