@@ -15,13 +15,17 @@ from .sph.types import FluidModel, FluidPhysics, FluidState
 from .state import State
 from .walls import motion
 from .walls.ierp import anchor_positions
-from .walls.topology import Topology
-from .walls.types import WallModel, WallPhysics, WallState
+from .walls.mesh import MeshTopology, mesh_walls
+from .walls.topology import Topology, polyline_walls
+from .walls.types import WallModel
 
 #: Courant number on the particle spacing: dt ≤ COURANT · dx / u_expected.
 COURANT = 0.25
 #: Viscous limit: dt ≤ VISCOUS · dx² / ν.
 VISCOUS = 0.125
+#: Wall-anchor spacing over dx. The neighbour cutoff is h + spacing/2; in 3D the fluid neighbours
+#: grow with its cube, so anchors are denser on edges there (faces need few, see MeshTopology).
+ANCHOR_SPACING = {2: 1.0, 3: 0.5}
 
 
 def lattice(lo, hi, dx) -> np.ndarray:
@@ -102,54 +106,29 @@ def _check_inside(points, domain, what):
         )
 
 
-def _check_clearance(points, topo: Topology, dx: float):
-    """Fluid overlapping a wall: a particle nearer than dx/4 to a segment (lattice particles sit
-    dx/2 from a wall that bounds their block)."""
-    a = topo.vertices[topo.segments[:, 0]]
-    b = topo.vertices[topo.segments[:, 1]]
-    ab = b - a
-    for start in range(0, len(points), 4096):
-        p = points[start : start + 4096, None, :]
-        s = np.clip(np.sum((p - a) * ab, -1) / np.sum(ab * ab, -1), 0.0, 1.0)
-        dist = np.linalg.norm(p - (a + s[..., None] * ab), axis=-1)
-        bad = dist < 0.25 * dx
-        if np.any(bad):
-            k, seg = np.unravel_index(int(np.argmax(bad)), bad.shape)
-            raise ValueError(
-                f"fluid overlaps a wall: particle at {points[start + k].tolist()} is "
-                f"{dist[k, seg]:.3g} m from wall segment {int(seg)}; keep fluid blocks at least "
-                "dx/2 inside the walls"
-            )
+def _check_clearance(points, topo, dx: float):
+    """Fluid overlapping a wall: a particle nearer than dx/4 to a segment or face (lattice
+    particles sit dx/2 from a wall that bounds their block)."""
+    dist, which = topo.distances(points)
+    bad = dist < 0.25 * dx
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        raise ValueError(
+            f"fluid overlaps a wall: particle at {points[k].tolist()} is {dist[k]:.3g} m from wall "
+            f"{topo.element} {int(which[k])}; keep fluid blocks at least dx/2 inside the walls"
+        )
 
 
-def _build_walls(scene: Scene, dtype, anchor_spacing):
-    topo = Topology(scene.walls, anchor_spacing)
+def _build_walls(scene: Scene, dtype, anchor_spacing, support):
+    capacity, slip = scene.numerics.candidate_capacity, scene.walls.slip
+    if scene.dim == 3:
+        topo = MeshTopology(scene.walls, anchor_spacing, support)
+        wphys, wstate = mesh_walls(topo, candidate_capacity=capacity, slip=slip, dtype=dtype)
+    else:
+        topo = Topology(scene.walls, anchor_spacing)
+        wphys, wstate = polyline_walls(topo, candidate_capacity=capacity, slip=slip, dtype=dtype)
     _check_inside(topo.vertices, scene.domain, "walls")
     times, vel = motion.tables(topo.motions, scene.dim)
-    wphys = WallPhysics(
-        n_vertices=len(topo.vertices),
-        n_segments=topo.n_segments,
-        n_anchors=len(topo.anchor_v0),
-        candidate_capacity=scene.numerics.candidate_capacity,
-        moving=bool(topo.motions),
-        slip=scene.walls.slip,
-    )
-    zeros_v = jnp.zeros(topo.vertices.shape, dtype)
-    wstate = WallState(
-        vertices=jnp.asarray(topo.vertices, dtype),
-        velocity=zeros_v,
-        acceleration=zeros_v,
-        segments=jnp.asarray(topo.segments),
-        seg_in=jnp.asarray(topo.seg_in),
-        seg_out=jnp.asarray(topo.seg_out),
-        motion_of_vertex=jnp.asarray(topo.motion_of_vertex),
-        anchor_v0=jnp.asarray(topo.anchor_v0),
-        anchor_v1=jnp.asarray(topo.anchor_v1),
-        anchor_frac=jnp.asarray(topo.anchor_frac, dtype),
-        anchor_features=jnp.asarray(topo.anchor_features),
-        force=jnp.zeros((topo.n_features, scene.dim), dtype),
-        moment=jnp.zeros((topo.n_features,), dtype),
-    )
     wmodel = WallModel(motion_times=jnp.asarray(times), motion_velocity=jnp.asarray(vel))
     return topo, wphys, wmodel, wstate
 
@@ -181,8 +160,6 @@ def build(scene: Scene):
     dtype = jnp.dtype(scene.dtype)
     if scene.fluid is None and scene.frame is None:
         raise ValueError("Scene has neither fluid nor frame; give at least one body")
-    if scene.walls is not None and scene.dim == 3:
-        raise ValueError("walls: 3D IERP meshes are not available yet; use dim=2 for walled scenes")
 
     physics = Physics(dim=scene.dim, dtype=scene.dtype)
     model = Model(dt=jnp.asarray(scene.dt), gravity=jnp.asarray(scene.gravity, float))
@@ -193,11 +170,11 @@ def build(scene: Scene):
         _check_fluid(scene)
         spec = scene.fluid
         support = spec.h_over_dx * spec.dx
-        anchor_spacing = spec.dx
+        anchor_spacing = ANCHOR_SPACING[scene.dim] * spec.dx
         x = np.concatenate([lattice(b.lo, b.hi, spec.dx) for b in spec.blocks])
         _check_inside(x, scene.domain, "fluid.blocks")
         if scene.walls is not None:
-            topo, wphys, wmodel, wstate = _build_walls(scene, dtype, anchor_spacing)
+            topo, wphys, wmodel, wstate = _build_walls(scene, dtype, anchor_spacing, support)
             _check_clearance(x, topo, spec.dx)
             topo.check_closed_around(x, scene.gravity)
             physics = Physics(dim=scene.dim, dtype=scene.dtype, walls=wphys)

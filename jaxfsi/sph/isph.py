@@ -172,12 +172,16 @@ def wall_loads(per_triple_accel, mass, wp: WallPairs, n_features: int, guard: Gu
     return force[:n_features], f_ic, power
 
 
-def moments_2d(f_ic, wp: WallPairs, origin, n_features: int):
-    """z-moment of each feature's load about its origin, applied at the nearest points."""
+def moments(f_ic, wp: WallPairs, origin, n_features: int):
+    """Moment of each feature's load about its origin, applied at the nearest points: the
+    z-moment (F,) in 2D, the vector (F, 3) in 3D."""
     feat = jnp.clip(wp.feature, 0, n_features - 1)
     arm = wp.contact - origin[feat]
-    m = arm[..., 0] * f_ic[..., 1] - arm[..., 1] * f_ic[..., 0]
-    m = jnp.where(wp.feature < n_features, m, 0.0)
-    return jax.ops.segment_sum(m.reshape(-1), wp.feature.reshape(-1), num_segments=n_features + 1)[
-        :n_features
-    ]
+    if arm.shape[-1] == 2:
+        m = arm[..., 0] * f_ic[..., 1] - arm[..., 1] * f_ic[..., 0]
+    else:
+        m = jnp.cross(arm, f_ic)
+    live = (wp.feature < n_features).reshape(wp.feature.shape + (1,) * (m.ndim - 2))
+    m = jnp.where(live, m, 0.0)
+    flat = m.reshape((-1,) + m.shape[2:])
+    return jax.ops.segment_sum(flat, wp.feature.reshape(-1), num_segments=n_features + 1)[:n_features]

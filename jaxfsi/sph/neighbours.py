@@ -41,7 +41,7 @@ def candidates(idx_fluid_rows, n_fluid: int, anchor_features, n_features: int, c
 
     Args:
         idx_fluid_rows: (N, K) neighbour indices into [fluid; anchors] (padding = list length).
-        anchor_features: (A, 3) feature ids per anchor, padded with ``n_features``.
+        anchor_features: (A, M) feature ids per anchor, padded with ``n_features``.
     Returns:
         (N, capacity) feature ids padded with ``n_features``, and the CANDIDATE_OVERFLOW bit.
     """
@@ -49,14 +49,13 @@ def candidates(idx_fluid_rows, n_fluid: int, anchor_features, n_features: int, c
     a = idx_fluid_rows - n_fluid
     is_anchor = (a >= 0) & (a < n_anchors)
     feats = jnp.where(is_anchor[..., None], anchor_features[jnp.clip(a, 0, n_anchors - 1)], n_features)
-    feats = jnp.sort(feats.reshape(feats.shape[0], -1), axis=1)
-    first = jnp.concatenate(
-        [jnp.ones_like(feats[:, :1], bool), feats[:, 1:] != feats[:, :-1]], axis=1
-    ) & (feats < n_features)
-    slot = jnp.cumsum(first, axis=1) - 1
-    slot = jnp.where(first & (slot < capacity), slot, capacity)
-    rows = jnp.arange(feats.shape[0])[:, None]
-    out = jnp.full((feats.shape[0], capacity + 1), n_features, jnp.int32)
-    out = out.at[rows, slot].set(feats.astype(jnp.int32))[:, :capacity]
-    overflow = jnp.any(jnp.sum(first, axis=1) > capacity)
-    return out, flag(overflow, ErrorBit.CANDIDATE_OVERFLOW)
+    feats = feats.reshape(feats.shape[0], -1).astype(jnp.int32)
+    # The distinct ids in increasing order, one minimum per slot: C passes over the row are much
+    # cheaper than sorting it (a row holds every anchor slot times the ids each anchor names).
+    out = []
+    last = jnp.full((feats.shape[0], 1), -1, jnp.int32)
+    for _ in range(capacity):
+        last = jnp.min(jnp.where(feats > last, feats, n_features), axis=1, keepdims=True)
+        out.append(last)
+    overflow = jnp.any((feats > last) & (feats < n_features))
+    return jnp.concatenate(out, axis=1), flag(overflow, ErrorBit.CANDIDATE_OVERFLOW)

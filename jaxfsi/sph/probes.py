@@ -26,7 +26,8 @@ class WallPressure(Probe):
 
 class SurgeFront(Probe):
     """Dam-break front: largest distance from the back wall of the particles on the bed, plus
-    dx/2, ignoring isolated droplets (summed density below ``droplet_fraction`` ρ₀) (m)."""
+    dx/2, ignoring isolated droplets (summed density below ``droplet_fraction`` ρ₀) (m). The
+    front runs along x; the last axis is vertical (y in 2D, z in 3D)."""
 
     back_wall: float = eqx.field(static=True)
     bed: float = eqx.field(static=True)
@@ -35,7 +36,7 @@ class SurgeFront(Probe):
 
     def __call__(self, physics, model, state):
         fl = state.fluid
-        on_bed = fl.mask & (fl.x[:, 1] < self.bed + 1.5 * self.dx)
+        on_bed = fl.mask & (fl.x[:, -1] < self.bed + 1.5 * self.dx)
         attached = fl.rho > self.droplet_fraction * model.fluid.density
         dist = jnp.where(on_bed & attached, fl.x[:, 0] - self.back_wall, -jnp.inf)
         return jnp.max(dist) + 0.5 * self.dx

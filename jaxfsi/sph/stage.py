@@ -102,7 +102,7 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
         triple = p_triple if visc_triple is None else p_triple + visc_triple
         mass = density * fm.volume.astype(dtype)
         force, f_ic, power = isph.wall_loads(triple, mass, wp, physics.walls.n_features, guard, dt)
-        moment = isph.moments_2d(f_ic, wp, feats.origin, physics.walls.n_features)
+        moment = isph.moments(f_ic, wp, feats.origin, physics.walls.n_features)
         loads = isph.WallLoads(force=force, moment=moment, power=power)
 
     return FluidStep(

@@ -237,7 +237,6 @@ def mirror(feat: MeshFeatures, x_i, x_j):
     corner = (feat.kind == KIND_CONCAVE) | (feat.kind == KIND_CONVEX)
 
     d_i, d_j, in_front, denom = plane_pair(feat.origin, feat.normal, x_i, x_j)
-    mid = 0.5 * (x_i + x_j)
     # Crossing point (faces) or midpoint (edges) of the pair against each bound, and each particle.
     rel_i = jnp.sum((x_i - feat.bound_point) * feat.bound_dir, -1)
     rel_j = jnp.sum((x_j - feat.bound_point) * feat.bound_dir, -1)
@@ -252,9 +251,9 @@ def mirror(feat: MeshFeatures, x_i, x_j):
     along = feat.origin + jnp.dot(x_j - feat.origin, feat.normal) * feat.normal
     x_m = jnp.where(face, x_j - 2.0 * d_j * feat.normal,
                     jnp.where(feat.is_edge, 2.0 * along - x_j, 2.0 * feat.origin - x_j))
-    crossing = (d_j * x_i + d_i * x_j) / denom
-    at = jnp.where(face, crossing, mid)
-    cw = _corner_weights(feat, at)
+    # The wall's motion is taken at i's nearest point of the feature, once per (i, k) rather than
+    # per pair: exact for rigid motions, first order in the kernel radius for deforming walls.
+    cw = _corner_weights(feat, x_i)
     v_wall = cw @ feat.vel
     a_wall = cw @ feat.acc
     reflect_normal = jnp.where(face, feat.normal, 0.0)

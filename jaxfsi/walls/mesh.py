@@ -60,7 +60,10 @@ def mesh_walls(topo: "MeshTopology", *, candidate_capacity: int, slip: bool, dty
 class MeshTopology:
     """Plain numpy connectivity of a set of 3D meshes (host side only)."""
 
-    def __init__(self, spec: WallSpec, anchor_spacing: float):
+    #: What the fluid-overlap check calls one wall element.
+    element = "face"
+
+    def __init__(self, spec: WallSpec, anchor_spacing: float, support: float):
         vertices, faces, motion_of_vertex, motions = [], [], [], []
         for k, mesh in enumerate(spec.polygons):
             if not isinstance(mesh, Mesh):
@@ -79,7 +82,7 @@ class MeshTopology:
         self.motions = tuple(motions)
         self.faces = np.asarray([f + [f[-1]] * (4 - len(f)) for f in faces], np.int32).reshape(-1, 4)
         self._build_edges(faces)
-        self._build_anchors(faces, anchor_spacing)
+        self._build_anchors(faces, anchor_spacing, support)
 
     @property
     def n_faces(self) -> int:
@@ -125,15 +128,20 @@ class MeshTopology:
         valence = max(1, max(len(v) for v in at_vertex))
         self.vertex_edges = np.asarray([v + [-1] * (valence - len(v)) for v in at_vertex], np.int32)
 
-    def _build_anchors(self, faces, spacing: float) -> None:
-        """Points on the walls, each naming the features it stands for, such that every point of a
-        feature lies within ``spacing``/2 of one of its anchors: a neighbour pass over particles and
-        anchors with cutoff h + spacing/2 then finds every feature within h of a particle.
-        Anchors are weights over up to four vertices, so that they follow moving walls."""
+    def _build_anchors(self, faces, spacing: float, support: float) -> None:
+        """Points on the walls, each naming the features it stands for, such that a neighbour pass
+        over particles and anchors with cutoff c = h + spacing/2 finds every feature within h of a
+        particle. Edges and vertices: anchors at most ``spacing`` apart, so that every point of them
+        lies within spacing/2 of one. Faces: a particle within h of a face point p sees every face
+        point within ρ = sqrt(c² − h²) of p inside the cutoff, so a grid on the face whose every
+        point lies within ρ of a node suffices (ρ = 1.1 dx at h = 2.4 dx, spacing dx/2: far fewer
+        anchors than a grid at the spacing). Anchors are weights over up to four vertices, so that
+        they follow moving walls."""
         n_f, n_e = self.n_faces, self.n_edges
+        radius = math.sqrt(support * spacing + 0.25 * spacing**2)
         rows = []  # (vertex ids, weights, feature ids)
         for f, face in enumerate(faces):
-            rows += [(face, w, [f]) for w in _face_samples(self.vertices[face], spacing)]
+            rows += [(face, w, [f]) for w in _face_samples(self.vertices[face], radius)]
         for e, (a, b) in enumerate(self.edges):
             length = float(np.linalg.norm(self.vertices[b] - self.vertices[a]))
             n_inner = max(int(math.ceil(length / spacing)) - 1, 0)
@@ -163,26 +171,27 @@ class MeshTopology:
         return tuple(faces + edges + verts)
 
     def _triangles(self):
-        """(T, 3, 3) corner positions of the faces split into triangles."""
+        """(T, 3, 3) corner positions of the faces split into triangles, and each one's face."""
         f = self.faces
-        tris = np.concatenate([f[:, [0, 1, 2]], f[f[:, 3] != f[:, 2]][:, [0, 2, 3]]])
-        return self.vertices[tris]
+        quads = np.flatnonzero(f[:, 3] != f[:, 2])
+        tris = np.concatenate([f[:, [0, 1, 2]], f[quads][:, [0, 2, 3]]])
+        return self.vertices[tris], np.concatenate([np.arange(len(f)), quads])
 
     def distances(self, points: np.ndarray):
-        """Distance (m) from each point to the nearest face, and that face's triangle index."""
-        tri = self._triangles()
+        """Distance (m) from each point to the nearest face, and that face's index."""
+        tri, face_of = self._triangles()
         best = np.full(len(points), np.inf)
         which = np.zeros(len(points), np.int64)
         for start in range(0, len(points), 2048):
             d = _point_triangle_distance(points[start : start + 2048], tri)
             best[start : start + 2048] = d.min(axis=1)
             which[start : start + 2048] = d.argmin(axis=1)
-        return best, which
+        return best, face_of[which]
 
     def check_closed_around(self, points: np.ndarray, gravity) -> None:
         """Raise if the tank leaks: a ray from every fluid particle along ±x, ±y and ±z must hit a
         face, except straight up against gravity (an open top is a free surface)."""
-        tri = self._triangles()
+        tri, _ = self._triangles()
         up = -np.asarray(gravity, float)
         for axis in range(3):
             for sign in (-1.0, 1.0):
@@ -219,14 +228,15 @@ def _checked_face(k, face, pts, base):
     return [base + i for i in ids]
 
 
-def _face_samples(corners, spacing):
+def _face_samples(corners, radius):
     """Weights over a face's corners of a grid fine enough that every point of the face lies within
-    spacing/2 of a grid point (corners excluded: their vertex anchors name the face)."""
+    ``radius`` of a grid point (corners excluded: their vertex anchors name the face)."""
     if len(corners) == 4:
-        n_u = int(math.ceil(math.sqrt(2.0) * max(np.linalg.norm(corners[1] - corners[0]),
-                                                 np.linalg.norm(corners[2] - corners[3])) / spacing))
-        n_v = int(math.ceil(math.sqrt(2.0) * max(np.linalg.norm(corners[3] - corners[0]),
-                                                 np.linalg.norm(corners[2] - corners[1])) / spacing))
+        # Cells of sides ≤ √2 ρ have half-diagonals ≤ ρ.
+        n_u = int(math.ceil(max(np.linalg.norm(corners[1] - corners[0]),
+                                np.linalg.norm(corners[2] - corners[3])) / (math.sqrt(2.0) * radius)))
+        n_v = int(math.ceil(max(np.linalg.norm(corners[3] - corners[0]),
+                                np.linalg.norm(corners[2] - corners[1])) / (math.sqrt(2.0) * radius)))
         out = []
         for i in range(n_u + 1):
             for j in range(n_v + 1):
@@ -237,7 +247,7 @@ def _face_samples(corners, spacing):
         return out
     longest = max(np.linalg.norm(corners[s] - corners[s - 1]) for s in range(3))
     # The farthest point of a triangle from its corners is at most its longest side / √3.
-    n = int(math.ceil(2.0 * longest / (math.sqrt(3.0) * spacing)))
+    n = int(math.ceil(longest / (math.sqrt(3.0) * radius)))
     return [[i / n, j / n, (n - i - j) / n] for i in range(n + 1) for j in range(n + 1 - i)
             if max(i, j, n - i - j) < n]
 

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import math
 
+import jax.numpy as jnp
 import numpy as np
 
 from ..scene import Polyline, WallSpec
+from .types import WallPhysics, WallState
 
 
 def append_body(pts, motion, vertices: list, motion_of_vertex: list, motions: list) -> int:
@@ -31,8 +33,36 @@ def append_body(pts, motion, vertices: list, motion_of_vertex: list, motions: li
     return base
 
 
+def polyline_walls(topo: "Topology", *, candidate_capacity: int, slip: bool, dtype):
+    """The static :class:`WallPhysics` and the initial, resting :class:`WallState` of a topology."""
+    physics = WallPhysics(
+        n_vertices=len(topo.vertices), n_segments=topo.n_segments, n_anchors=len(topo.anchor_v0),
+        candidate_capacity=candidate_capacity, moving=bool(topo.motions), slip=slip,
+    )
+    zeros_v = jnp.zeros(topo.vertices.shape, dtype)
+    state = WallState(
+        vertices=jnp.asarray(topo.vertices, dtype),
+        velocity=zeros_v,
+        acceleration=zeros_v,
+        segments=jnp.asarray(topo.segments),
+        seg_in=jnp.asarray(topo.seg_in),
+        seg_out=jnp.asarray(topo.seg_out),
+        motion_of_vertex=jnp.asarray(topo.motion_of_vertex),
+        anchor_v0=jnp.asarray(topo.anchor_v0),
+        anchor_v1=jnp.asarray(topo.anchor_v1),
+        anchor_frac=jnp.asarray(topo.anchor_frac, dtype),
+        anchor_features=jnp.asarray(topo.anchor_features),
+        force=jnp.zeros((topo.n_features, 2), dtype),
+        moment=jnp.zeros((topo.n_features,), dtype),
+    )
+    return physics, state
+
+
 class Topology:
     """Plain numpy connectivity of a set of 2D polylines (host side only)."""
+
+    #: What the fluid-overlap check calls one wall element.
+    element = "segment"
 
     def __init__(self, spec: WallSpec, anchor_spacing: float):
         vertices, segments, motion_of_vertex = [], [], []
@@ -106,6 +136,21 @@ class Topology:
         self.anchor_v1 = np.asarray(v1, np.int32)
         self.anchor_frac = np.asarray(frac, float)
         self.anchor_features = np.asarray(feats, np.int32).reshape(-1, 3)
+
+    def distances(self, points: np.ndarray):
+        """Distance (m) from each point to the nearest segment, and that segment's index."""
+        a = self.vertices[self.segments[:, 0]]
+        b = self.vertices[self.segments[:, 1]]
+        ab = b - a
+        best = np.full(len(points), np.inf)
+        which = np.zeros(len(points), np.int64)
+        for start in range(0, len(points), 4096):
+            p = points[start : start + 4096, None, :]
+            s = np.clip(np.sum((p - a) * ab, -1) / np.sum(ab * ab, -1), 0.0, 1.0)
+            dist = np.linalg.norm(p - (a + s[..., None] * ab), axis=-1)
+            best[start : start + 4096] = dist.min(axis=1)
+            which[start : start + 4096] = dist.argmin(axis=1)
+        return best, which
 
     def check_closed_around(self, points: np.ndarray, gravity) -> None:
         """Raise if the tank leaks: a ray from every fluid particle along ±x and ±y must hit a
