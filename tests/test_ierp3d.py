@@ -1,6 +1,7 @@
 """3D IERP wall contributions (eqs. (7)–(9) on meshes; DESIGN.md §4): near faces, edges and vertices
 the fluid's kernel sum plus the mirrored contributions recovers the full-support value."""
 
+import dataclasses
 import math
 
 import equinox as eqx
@@ -9,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxfsi as jf
 from jaxfsi.scene import Mesh, WallSpec
 from jaxfsi.sph import kernel
 from jaxfsi.walls import ierp
@@ -40,7 +42,7 @@ def _mesh(faces):
 
 
 def _features(mesh):
-    topo = MeshTopology(WallSpec(polygons=(mesh,)), DX)
+    topo = MeshTopology(WallSpec(polygons=(mesh,)), DX, H)
     phys, state = mesh_walls(topo, candidate_capacity=8, slip=False, dtype=jnp.float64)
     return eqx.filter_jit(ierp.features)(phys, state)
 
@@ -189,3 +191,24 @@ def test_convex_edge_and_vertex_are_bounded():
     probes = [(0.5 * F, 0.5 * F, 0.5 * F), (4.5 * F, 4.5 * F, 4.5 * F), (-4.5 * F, -4.5 * F, 0.5 * F)]
     vertex_errors = [abs(e) for e, _ in _errors(block, keep, probes)]
     assert max(vertex_errors) < 0.45, vertex_errors
+
+
+def _small_tank():
+    return jf.scenes.hydrostatic(dim=3, depth=0.05, width=0.05, dx=0.01)
+
+
+def test_3d_input_checks_name_the_field_and_the_fix():
+    scene = _small_tank()
+    shifted = dataclasses.replace(scene.fluid, blocks=(jf.FluidBlock((-0.003, 0.0, 0.0),
+                                                                     (0.047, 0.05, 0.05)),))
+    with pytest.raises(ValueError, match="overlaps a wall: .* face 4; keep fluid blocks"):
+        jf.build(scene.replace(fluid=shifted))
+    floor = _mesh([(((0, 0, 0), (0.05, 0, 0), (0.05, 0.05, 0), (0, 0.05, 0)), (0, 0, 1))])
+    with pytest.raises(ValueError, match="leaks .* -x direction"):
+        jf.build(scene.replace(walls=WallSpec(polygons=(floor,))))
+    with pytest.raises(ValueError, match="takes jaxfsi.Mesh walls"):
+        jf.build(scene.replace(walls=WallSpec(polygons=(jf.Polyline(vertices=((0, 0), (1, 0))),))))
+    box = scene.walls.polygons[0]
+    flipped = dataclasses.replace(box, faces=(box.faces[0][::-1],) + box.faces[1:])
+    with pytest.raises(ValueError, match="not oriented alike"):
+        jf.build(scene.replace(walls=WallSpec(polygons=(flipped,))))

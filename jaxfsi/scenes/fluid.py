@@ -1,4 +1,7 @@
-"""Library fluid scenes: hydrostatic tank, dam break, piston-driven bore (2D)."""
+"""Library fluid scenes: hydrostatic tank and dam break (2D and 3D), piston-driven bore (2D).
+
+In 3D the tank is an open-topped box mesh (``walls.mesh.open_box``), x along the tank, y across,
+z up."""
 
 from __future__ import annotations
 
@@ -6,68 +9,95 @@ import math
 
 from ..scene import FluidBlock, FluidSpec, Numerics, Polyline, Scene, WallSpec
 from ..sph.probes import CGIterations, KineticEnergy, PeakSpeed, SurgeFront, WallPressure
+from ..walls.mesh import MeshTopology, open_box
 from ..walls.motion import piston
 
 G = 9.81
 
 
-def _tank(width: float, height: float) -> Polyline:
-    """Open-topped rectangular tank, fluid inside: left wall down, floor, right wall up."""
-    return Polyline(vertices=((0.0, height), (0.0, 0.0), (width, 0.0), (width, height)))
+def _tank(size: tuple[float, ...], height: float) -> WallSpec:
+    """Open-topped rectangular tank over [0, size] (m) up to ``height``, fluid inside: in 2D the
+    left wall down, floor, right wall up; in 3D a box mesh."""
+    if len(size) == 1:
+        (width,) = size
+        return WallSpec(polygons=(Polyline(vertices=((0.0, height), (0.0, 0.0), (width, 0.0),
+                                                     (width, height))),))
+    return WallSpec(polygons=(open_box((0.0, 0.0, 0.0), (*size, height)),))
 
 
-def _domain(width, height, margin):
-    return ((-margin, -margin), (width + margin, height + margin))
+def _floor_features(walls: WallSpec, dx: float) -> tuple[int, ...]:
+    """Feature ids of the tank floor with its bottom corners (and, in 3D, bottom edges): the walls
+    that carry the fluid's weight."""
+    if isinstance(walls.polygons[0], Polyline):
+        # Segments 0 (left), 1 (floor), 2 (right); corners 3 + vertex, the bottom corners being
+        # vertices 1 and 2.
+        return (1, 4, 5)
+    # open_box: vertices 0–3 are the floor; the ids do not depend on the anchors.
+    return MeshTopology(walls, dx, 2.4 * dx).features_on(range(4))
+
+
+def _domain(size, height, margin):
+    return (tuple(-margin for _ in range(len(size) + 1)),
+            tuple(s + margin for s in size) + (height + margin,))
 
 
 def _dt(dx, speed, courant_fraction):
     return courant_fraction * 0.25 * dx / speed
 
 
-def _check_dim(dim):
-    if dim != 2:
-        raise ValueError(f"dim={dim}: this scene is available in 2D only so far; use dim=2")
+def _check_dim(dim, available=(2, 3)):
+    if dim not in available:
+        raise ValueError(f"dim={dim}: this scene is available for dim in {available}; use one of those")
+
+
+def _gravity(dim):
+    return (0.0,) * (dim - 1) + (-G,)
 
 
 def hydrostatic(*, dim: int = 2, depth: float = 0.3, width: float = 0.3, dx: float = 0.01,
                 dt: float | None = None, t_end: float = 1.0, relaxation: float = 0.005,
                 viscosity: float = 1.0e-6, dtype: str = "float64") -> Scene:
-    """Still water of ``depth`` in a tank of ``width`` (m); probe ``p_bottom``: the vertical load on
-    the floor and its two corners per unit length (Pa), which equilibrium makes ρ g depth."""
+    """Still water of ``depth`` in a tank of ``width`` (m; in 3D a square tank width × width);
+    probe ``p_bottom``: the vertical load on the floor with its corners (and bottom edges in 3D)
+    per unit length in 2D or area in 3D (Pa), which equilibrium makes ρ g depth."""
     _check_dim(dim)
     height = 1.5 * depth
     speed = 2.0 * math.sqrt(G * depth)
-    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0), (width, depth)),), dx=dx,
+    size = (width,) * (dim - 1)
+    fluid = FluidSpec(blocks=(FluidBlock((0.0,) * dim, (*size, depth)),), dx=dx,
                       relaxation=relaxation, viscosity=viscosity, expected_speed=speed)
+    walls = _tank(size, height)
     probes = (
-        # Features: segments 0 (left), 1 (floor), 2 (right); corners 3 + vertex, the bottom
-        # corners being vertices 1 and 2.
-        WallPressure(name="p_bottom", features=(1, 4, 5), direction=(0.0, -1.0), length=width),
+        WallPressure(name="p_bottom", features=_floor_features(walls, dx),
+                     direction=(0.0,) * (dim - 1) + (-1.0,), length=width ** (dim - 1)),
         KineticEnergy(name="kinetic_energy"),
         CGIterations(name="cg_iterations"),
         PeakSpeed(name="peak_speed"),
     )
     return Scene(
         name="hydrostatic", dim=dim, dt=dt or _dt(dx, speed, 0.9), t_end=t_end,
-        domain=_domain(width, height, 3 * dx), gravity=(0.0, -G), fluid=fluid,
-        walls=WallSpec(polygons=(_tank(width, height),)), probes=probes, dtype=dtype,
+        domain=_domain(size, height, 3 * dx), gravity=_gravity(dim), fluid=fluid,
+        walls=walls, probes=probes, dtype=dtype,
         params=dict(dim=dim, depth=depth, width=width, dx=dx, dt=dt, t_end=t_end),
     )
 
 
 def dam_break(*, dim: int = 2, width: float = 0.4, dx: float = 0.01, tank_length: float | None = None,
-              dt: float | None = None, t_end: float | None = None, relaxation: float = 0.005,
-              viscosity: float = 1.0e-6, dtype: str = "float64", cg_tol: float = 1.0e-8) -> Scene:
+              breadth: float | None = None, dt: float | None = None, t_end: float | None = None,
+              relaxation: float = 0.005, viscosity: float = 1.0e-6, dtype: str = "float64",
+              cg_tol: float = 1.0e-8) -> Scene:
     """A water column of width L = ``width`` and height 2L at the left wall of a tank at least 5L
-    long (Martin & Moyce 1952; Koshizuka & Oka 1996). Default end: T = t·sqrt(2g/L) = 3.
+    long (Martin & Moyce 1952; Koshizuka & Oka 1996); in 3D the tank and the column span
+    ``breadth`` across (default L/2). Default end: T = t·sqrt(2g/L) = 3.
     Probe ``front``: surge-front distance from the back wall (m)."""
     _check_dim(dim)
     length = tank_length or 5.0 * width
     if length < 5.0 * width - 1e-12:
         raise ValueError(f"tank_length={length} m: the tank must be at least 5·width long")
+    across = () if dim == 2 else (breadth or 0.5 * width,)
     height = 2.5 * width
     speed = 2.0 * math.sqrt(G * 2.0 * width)
-    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0), (width, 2.0 * width)),), dx=dx,
+    fluid = FluidSpec(blocks=(FluidBlock((0.0,) * dim, (width, *across, 2.0 * width)),), dx=dx,
                       relaxation=relaxation, viscosity=viscosity, expected_speed=speed)
     probes = (
         SurgeFront(name="front", back_wall=0.0, bed=0.0, dx=dx),
@@ -75,12 +105,16 @@ def dam_break(*, dim: int = 2, width: float = 0.4, dx: float = 0.01, tank_length
         CGIterations(name="cg_iterations"),
     )
     t_default = 3.0 / math.sqrt(2.0 * G / width)
+    # A particle in a back corner of a narrow 3D tank sees the back wall, the floor and both side
+    # walls, five edges and two vertices: eleven features, beyond the default eight slots.
+    numerics = Numerics(cg_tol=cg_tol, **({"candidate_capacity": 12} if dim == 3 else {}))
     return Scene(
         name="dam_break", dim=dim, dt=dt or _dt(dx, speed, 0.9), t_end=t_end or t_default,
-        domain=_domain(length, height, 3 * dx), gravity=(0.0, -G), fluid=fluid,
-        walls=WallSpec(polygons=(_tank(length, height),)), probes=probes, dtype=dtype,
-        numerics=Numerics(cg_tol=cg_tol),
-        params=dict(dim=dim, width=width, dx=dx, tank_length=length, dt=dt, t_end=t_end),
+        domain=_domain((length, *across), height, 3 * dx), gravity=_gravity(dim), fluid=fluid,
+        walls=_tank((length, *across), height), probes=probes, dtype=dtype,
+        numerics=numerics,
+        params=dict(dim=dim, width=width, dx=dx, tank_length=length, breadth=breadth, dt=dt,
+                    t_end=t_end),
     )
 
 
@@ -91,7 +125,7 @@ def piston_bore(*, dim: int = 2, depth: float = 0.3, length: float = 1.5, dx: fl
     """Still water of ``depth`` in a tank of ``length`` pushed from the left by the paper's piston
     history (ramp to ``peak_velocity`` over 0.1 s, hold to 0.9 s, stop at 1.0 s); the bore runs into
     the far wall."""
-    _check_dim(dim)
+    _check_dim(dim, available=(2,))
     height = 4.0 * depth
     speed = peak_velocity + 2.0 * math.sqrt(G * depth)
     piston_x = 0.0
