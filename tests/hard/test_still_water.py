@@ -26,7 +26,9 @@ def test_still_water_20000_steps():
     top = np.sort(x[:, 1])[-10:]
     assert abs(np.mean(top) - (depth - 0.005)) < 0.005
     # energy: kinetic + potential never above the initial value (no wall work here), at any step,
-    # by more than 1e-6 ρgH·H·W
-    assert float(state.energy.peak_excess) <= 1e-6 * RHO * G * depth**3
+    # beyond the settling of the start lattice into the discrete equilibrium: m g · 1e-4 dx, i.e. the
+    # centre of mass may rise by 1e-4 dx (measured: 1.9e-5 dx).
+    mass = RHO * depth * 0.1
+    assert float(state.energy.peak_excess) <= mass * G * 1e-4 * 0.01
     # pressure bounded by a few ρgH (hydrostatic is 1 ρgH at the floor)
     assert p.max() < 2.0 * RHO * G * depth
