@@ -56,11 +56,21 @@ def _with_new_neighbours(physics, state, growth: int):
     return eqx.tree_at(lambda s: s.nbrs, state, nbrs)
 
 
+def _with_more_candidates(physics):
+    """The same physics with 4 more candidate-feature slots per particle (a static shape)."""
+    walls = dataclasses.replace(physics.walls,
+                                candidate_capacity=physics.walls.candidate_capacity + 4)
+    return eqx.tree_at(lambda p: p.walls, physics, walls)
+
+
 def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations):
-    """One chunk; on neighbour/candidate overflow re-allocate from the chunk's start and re-run."""
+    """One chunk; on neighbour/candidate overflow re-allocate from the chunk's start and re-run.
+    Returns the new state, the run time, the re-allocations and the physics (more candidate slots
+    after a candidate overflow)."""
     reallocations = 0
     while True:
-        key = (state.nbrs.idx.shape if state.nbrs is not None else None)
+        key = (state.nbrs.idx.shape if state.nbrs is not None else None,
+               None if physics.walls is None else physics.walls.candidate_capacity)
         if key not in compiled:
             t0 = time.perf_counter()
             compiled[key] = _chunk.lower(physics, model, state, n_steps).compile()
@@ -71,14 +81,17 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations):
         elapsed = time.perf_counter() - t0
         fresh = ErrorBit(int(new.errors) & ~int(state.errors))
         if not (fresh & RECOVERABLE) or state.nbrs is None:
-            return new, elapsed, reallocations
+            return new, elapsed, reallocations, physics
         if reallocations >= max_reallocations:
             raise SimulationError(
                 f"neighbour lists still overflow after {reallocations} re-allocations at step "
                 f"{int(state.step)}: {describe(fresh)}"
             )
         reallocations += 1
-        state = _with_new_neighbours(physics, state, reallocations)
+        if fresh & ErrorBit.CANDIDATE_OVERFLOW:
+            physics = _with_more_candidates(physics)
+        if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
+            state = _with_new_neighbours(physics, state, reallocations)
 
 
 def _summary(scene, state, series, timings, n_steps, reallocations, compile_s):
@@ -146,7 +159,8 @@ def run(scene: Scene, *, t_end: float | None = None, save_dt: float | None = Non
             writer.write(state, rows[0])
         bar = tqdm(total=n_chunks, desc=scene.name, disable=not progress, unit="frame")
         for _ in range(n_chunks):
-            state, elapsed, realloc = _run_chunk(physics, model, state, steps_per_chunk, compiled,
+            state, elapsed, realloc, physics = _run_chunk(physics, model, state, steps_per_chunk,
+                                                          compiled,
                                                  max_reallocations)
             timings.append(elapsed)
             reallocations += realloc

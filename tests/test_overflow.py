@@ -24,11 +24,26 @@ def test_overflow_is_detected_and_recovered():
     overflowed = simulate(physics, model, small, 5)
     assert int(overflowed.errors) & ErrorBit.NEIGHBOUR_OVERFLOW
 
-    recovered, _, reallocations = _run_chunk(physics, model, small, 20, {}, 5)
-    reference, _, none = _run_chunk(physics, model, state, 20, {}, 5)
+    recovered, _, reallocations, _ = _run_chunk(physics, model, small, 20, {}, 5)
+    reference, _, none, _ = _run_chunk(physics, model, state, 20, {}, 5)
     assert reallocations >= 1 and none == 0
     assert int(recovered.errors) == 0
     scale = np.abs(np.asarray(reference.fluid.x)).max()
     assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale
     p_scale = np.abs(np.asarray(reference.fluid.p)).max()
     assert np.abs(np.asarray(recovered.fluid.p) - np.asarray(reference.fluid.p)).max() < 1e-8 * p_scale
+
+
+def test_candidate_overflow_grows_the_slots_and_recovers():
+    """Too few candidate-feature slots (1: a corner particle sees 3 features) are grown and the
+    chunk re-run; the result matches a run with enough slots from the start."""
+    scene = jf.scenes.hydrostatic(depth=0.1, width=0.1, dx=0.01)
+    few = scene.replace(numerics=jf.Numerics(candidate_capacity=1))
+    physics_few, model, state = jf.build(few)
+    physics, _, _ = jf.build(scene)
+    recovered, _, reallocations, grown = _run_chunk(physics_few, model, state, 20, {}, 5)
+    reference, _, _, _ = _run_chunk(physics, model, state, 20, {}, 5)
+    assert reallocations >= 1 and grown.walls.candidate_capacity > 1
+    assert int(recovered.errors) == 0
+    scale = np.abs(np.asarray(reference.fluid.x)).max()
+    assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale

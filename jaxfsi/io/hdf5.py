@@ -29,7 +29,9 @@ def _frame_arrays(state) -> dict[str, np.ndarray]:
         out["fluid/kind"] = np.asarray(fl.surface)[mask].astype(np.int8)
     if state.walls is not None:
         out["walls/vertices"] = np.asarray(state.walls.vertices)
-        out["walls/segments"] = np.asarray(state.walls.segments)
+        # Polylines (2D) have segments, meshes (3D) faces: the connectivity each has.
+        connectivity = "segments" if hasattr(state.walls, "segments") else "faces"
+        out[f"walls/{connectivity}"] = np.asarray(getattr(state.walls, connectivity))
         out["walls/force"] = np.asarray(state.walls.force)
     if state.frame is not None:
         for name in ("x", "rot", "yield_value", "broken"):
