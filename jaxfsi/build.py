@@ -64,6 +64,15 @@ def expected_speed(spec: FluidSpec, gravity) -> float:
     return 2.0 * math.sqrt(max(g, 1e-12) * max(heights))
 
 
+def time_step_limits(spec: FluidSpec, gravity) -> dict[str, float]:
+    """The stable time steps (s) a fluid allows: ``cfl`` = COURANT·dx/u on the expected speed, and
+    ``viscous`` = VISCOUS·dx²/ν when the fluid is viscous."""
+    limits = {"cfl": COURANT * spec.dx / expected_speed(spec, gravity)}
+    if spec.viscosity > 0:
+        limits["viscous"] = VISCOUS * spec.dx**2 / spec.viscosity
+    return limits
+
+
 def _check_positive(name, value):
     if not (value > 0):
         raise ValueError(f"{name} must be positive, got {value!r}")
@@ -80,14 +89,15 @@ def _check_fluid(scene: Scene) -> None:
     if not spec.blocks:
         raise ValueError("fluid.blocks is empty; give at least one FluidBlock")
     u = expected_speed(spec, scene.gravity)
-    dt_cfl = COURANT * spec.dx / u
+    limits = time_step_limits(spec, scene.gravity)
+    dt_cfl = limits["cfl"]
     if scene.dt > dt_cfl:
         raise ValueError(
             f"dt = {scene.dt:.3g} s exceeds the CFL limit {dt_cfl:.3g} s "
             f"(0.25·dx/u with u = {u:.3g} m/s) by {scene.dt / dt_cfl:.2f}×; use dt ≤ {dt_cfl:.3g}"
         )
-    if spec.viscosity > 0:
-        dt_visc = VISCOUS * spec.dx**2 / spec.viscosity
+    if "viscous" in limits:
+        dt_visc = limits["viscous"]
         if scene.dt > dt_visc:
             raise ValueError(
                 f"dt = {scene.dt:.3g} s exceeds the viscous limit {dt_visc:.3g} s (0.125·dx²/ν) by "

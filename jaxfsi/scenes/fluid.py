@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from ..build import COURANT
 from ..scene import FluidBlock, FluidSpec, Numerics, Polyline, Scene, WallSpec
 from ..sph.probes import CGIterations, KineticEnergy, PeakSpeed, SurgeFront, WallPressure
 from ..walls.mesh import MeshTopology, open_box
@@ -42,7 +43,7 @@ def _domain(size, height, margin):
 
 
 def _dt(dx, speed, courant_fraction):
-    return courant_fraction * 0.25 * dx / speed
+    return courant_fraction * COURANT * dx / speed
 
 
 def _check_dim(dim, available=(2, 3)):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import jaxfsi as jf
-from jaxfsi.build import COURANT, VISCOUS, expected_speed
+from jaxfsi.build import time_step_limits
 from jaxfsi.probes import Probe
 
 RHO, G = 1000.0, 9.81
@@ -27,10 +27,7 @@ class PeakPressure(Probe):
 
 def _at_limit(scene, fraction=0.9):
     """The scene with dt at ``fraction`` of the smaller of its CFL and viscous limits."""
-    spec = scene.fluid
-    limits = [COURANT * spec.dx / expected_speed(spec, scene.gravity)]
-    if spec.viscosity > 0:
-        limits.append(VISCOUS * spec.dx**2 / spec.viscosity)
+    limits = time_step_limits(scene.fluid, scene.gravity).values()
     return scene.replace(dt=fraction * min(limits),
                          probes=scene.probes + (PeakPressure(name="peak_pressure"),))
 
@@ -72,7 +69,7 @@ def test_still_water_float32():
     """2,000 steps of still water in float32 (operators in float32, PPE in float64)."""
     depth = 0.1
     scene = jf.scenes.hydrostatic(depth=depth, width=0.1, dx=0.01, dtype="float32")
-    scene = _at_limit(scene).replace(probes=scene.probes + (PeakPressure(name="peak_pressure"),))
+    scene = _at_limit(scene)
     scene = scene.replace(t_end=2000 * scene.dt)
     result = jf.run(scene, save_dt=scene.t_end / 20, progress=False)
     assert result.state.fluid.x.dtype == jnp.float32
