@@ -119,29 +119,43 @@ def dam_break(*, dim: int = 2, width: float = 0.4, dx: float = 0.01, tank_length
     )
 
 
-def piston_bore(*, dim: int = 2, depth: float = 0.3, length: float = 1.5, dx: float = 0.01,
-                peak_velocity: float = 3.0, dt: float | None = None, t_end: float = 0.6,
+def piston_bore(*, dim: int = 2, depth: float = 0.3, water_length: float = 2.0,
+                length: float = 4.0, height: float | None = None, dx: float = 0.02,
+                peak_velocity: float = 3.0, ramp_up: float = 0.1, hold_until: float = 0.9,
+                stop_at: float = 1.0, dt: float | None = None, t_end: float = 1.5,
                 relaxation: float = 0.005, viscosity: float = 1.0e-6,
                 dtype: str = "float64") -> Scene:
-    """Still water of ``depth`` in a tank of ``length`` pushed from the left by the paper's piston
-    history (ramp to ``peak_velocity`` over 0.1 s, hold to 0.9 s, stop at 1.0 s); the bore runs into
-    the far wall."""
+    """Still water of ``depth`` over ``water_length`` in a closed tank of ``length`` × ``height``
+    (default 10 × depth; the paper's tank is closed too), pushed from the left by the paper's
+    piston (ramp to ``peak_velocity`` over ``ramp_up``, hold to ``hold_until``, stop at
+    ``stop_at``; §5(1): 3 m/s, 0.1, 0.9, 1.0 s). The bore runs onto the dry bed and into the far
+    wall. The piston's stroke must leave the water room: an error says when it does not."""
     _check_dim(dim, available=(2,))
-    height = 4.0 * depth
+    height = height or 10.0 * depth
+    stroke = peak_velocity * (stop_at + hold_until - ramp_up) / 2.0
+    room = (length - stroke) * height
+    if stroke >= length or water_length * depth > 0.5 * room:
+        raise ValueError(
+            f"piston_bore: the piston's stroke of {stroke:.3g} m leaves {length - stroke:.3g} m of "
+            f"the {length} m tank, too little for the water ({water_length} m × {depth} m) to be "
+            "compressed into less than half of it; lengthen the tank, or shorten hold_until/stop_at")
+    if water_length > length:
+        raise ValueError(f"water_length={water_length} m: longer than the tank ({length} m)")
     speed = peak_velocity + 2.0 * math.sqrt(G * depth)
-    piston_x = 0.0
-    fluid = FluidSpec(blocks=(FluidBlock((piston_x, 0.0), (length, depth)),), dx=dx,
+    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0), (water_length, depth)),), dx=dx,
                       relaxation=relaxation, viscosity=viscosity, expected_speed=2.0 * speed)
-    # The piston is its own wall, overlapping the floor's start so the corner stays closed while
-    # it moves; the tank floor reaches back behind the piston's start.
-    tank = Polyline(vertices=((-dx, 0.0), (length, 0.0), (length, height)))
-    pusher = Polyline(vertices=((piston_x, height), (piston_x, 0.0)), motion=piston(
-        peak_velocity=peak_velocity))
+    # The piston is its own wall, between floor and lid, which both reach back behind its start so
+    # that the tank stays closed while it moves.
+    tank = Polyline(vertices=((-dx, 0.0), (length, 0.0), (length, height), (-dx, height)))
+    pusher = Polyline(vertices=((0.0, height), (0.0, 0.0)), motion=piston(
+        peak_velocity=peak_velocity, ramp_up=ramp_up, hold_until=hold_until, stop_at=stop_at))
     probes = (KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"),
               PeakSpeed(name="peak_speed"))
     return Scene(
         name="piston_bore", dim=dim, dt=dt or _dt(dx, 2.0 * speed, 0.9), t_end=t_end,
-        domain=((-2 * dx - 0.0, -3 * dx), (length + 3 * dx, height + 3 * dx)), gravity=(0.0, -G),
+        domain=((-3 * dx, -3 * dx), (length + 3 * dx, height + 3 * dx)), gravity=(0.0, -G),
         fluid=fluid, walls=WallSpec(polygons=(tank, pusher)), probes=probes, dtype=dtype,
-        params=dict(dim=dim, depth=depth, length=length, dx=dx, peak_velocity=peak_velocity),
+        params=dict(dim=dim, depth=depth, water_length=water_length, length=length,
+                    height=height, dx=dx, peak_velocity=peak_velocity, ramp_up=ramp_up,
+                    hold_until=hold_until, stop_at=stop_at),
     )

@@ -3,7 +3,8 @@
 Time stepping of one step (DESIGN.md §3, steps 2–4):
 
 1. v* = vⁿ + Δt (ν ∇²vⁿ + g)                                  viscosity by eq. (5) + walls
-2. ∇²pⁿ⁺¹ = ρ₀/Δt ∇·v* + α ρ₀ (1 − ⟨n⟩ⁿ/n₀)/Δt²               eq. (6), ⟨ρ⟩ = ρ₀ ⟨n⟩/n₀
+2. ∇²pⁿ⁺¹ = ρ₀/Δt ∇·v* + α ρ₀ (1 − ⟨n⟩ⁿ/n₀)/Δt²               eq. (6), ⟨ρ⟩ = ρ₀ ⟨n⟩/n₀,
+   the walls entering as a Neumann condition on the ghosts' pressure
 3. vⁿ⁺¹ = v* − Δt/ρ₀ ∇pⁿ⁺¹,  xⁿ⁺¹ = xⁿ + Δt vⁿ⁺¹              symmetric gradient, eq. (10)
 
 All operators use ρ₀ (constant particle volume V), so that the PPE operator is symmetric and the
@@ -61,13 +62,27 @@ def laplacian_vector(u, fp: FluidPairs, wp: WallPairs | None, slip: bool):
     return total + jnp.sum(per_triple, axis=(1, 2)), per_triple
 
 
-def divergence(u, fp: FluidPairs, wp: WallPairs | None, slip: bool):
-    """⟨∇·u⟩ᵢ by eq. (4), including the mirrored neighbours."""
+def divergence(u, fp: FluidPairs, wp: WallPairs | None):
+    """⟨∇·u⟩ᵢ by eq. (4) for the PPE source, the mirrored neighbours carrying u_j unchanged.
+
+    The ghosts only complete the kernel support here (an even extension, no jump at the wall); the
+    wall itself enters the PPE once, as the Neumann head of :func:`neumann_source`. Reversing the
+    ghosts' normal velocity as well would impose the wall twice — once as a compression in this
+    source and once as the head in the gradient — and the projection would overshoot an approach
+    by a factor of about two, so that near-wall pressures flip sign from step to step and impacts
+    diverge."""
     total = jnp.sum(fp.gw * (u[fp.j] - u[:, None, :]), axis=(1, 2))
     if wp is None:
         return total
-    ghosts = _wall_ghosts(u, wp, slip)
+    ghosts = u[wp.j][:, :, None, :]
     return total + jnp.sum(wp.gw * (ghosts - u[:, None, None, :]), axis=(1, 2, 3))
+
+
+def neumann_source(wp: WallPairs, density):
+    """ρ₀ Σ lap · head (Pa/m²): the part of ∇²p (eq. 5) that the ghosts' pressure head adds to the
+    mirrored pairs, which carry p_j + ρ₀·head. It is known before the solve, so it moves to the
+    right-hand side, and the PPE and the projection see the same ghost pressure."""
+    return density * jnp.sum(wp.lap * wp.head, axis=(1, 2))
 
 
 def pressure_acceleration(p, density, fp: FluidPairs, wp: WallPairs | None):

@@ -45,9 +45,11 @@ class WallPairs(eqx.Module):
         normal: (N, K+1, C, dim) reflection normal (slip ghosts), zero for point mirrors.
         head: (N, K+1, C) [(g − a_wall) + max(0, (v_j − v_wall)·e)/Δt]·(M x_j − x_j) (m²/s²),
             e the unit vector from x_j to its mirror: the ghost's pressure exceeds p_j by ρ₀ times
-            this. It is the projection's Neumann condition — the wall-normal pressure gradient that
-            cancels, within one step, gravity's pull and the particle's own approach towards the
-            wall — carried across the mirror distance. The gravity part holds still water up; the
+            this, in the PPE's Laplacian and in the projection's gradient alike. It is the
+            projection's Neumann condition — the wall-normal pressure gradient that cancels, within
+            one step, gravity's pull and the particle's own approach towards the wall — carried
+            across the mirror distance, and the only way the wall enters the PPE (the divergence's
+            ghosts carry v_j unchanged). The gravity part holds still water up; the
             approach part is one-sided: walls push against an approach and never pull a particle
             that leaves (a wall has no tension).
         contact: (N, C, dim) nearest point of each feature to particle i (eq. 25's point).

@@ -73,11 +73,13 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     v_star = jnp.where(fl.mask[:, None], fl.v + dt * accel, 0.0)
 
     # Pressure Poisson equation (6).
-    div = isph.divergence(v_star, fp, wp, slip)
+    div = isph.divergence(v_star, fp, wp)
     # The density relaxation acts in the bulk only: at the surface ⟨n⟩ < n₀ is missing support,
     # not expansion.
     relax = jnp.where(surface, 0.0, fm.relaxation * density * (1.0 - wsum / fm.n0) / dt**2)
     rhs = density / dt * div + relax
+    if wp is not None:
+        rhs = rhs - isph.neumann_source(wp, density)
     coef = isph.ppe_coefficients(fp, wp)
     present = jnp.sum(coef, axis=1)
     if wp is not None:

@@ -1,7 +1,9 @@
-"""Hard fluid cases that must stay stable: float32 runs and time steps at 0.9× the stated limits.
+"""Hard fluid cases that must stay stable: float32 runs, time steps at 0.9× the stated limits, and
+impacts on walls (a bore from the paper's piston hitting the far wall; a jet over a convex corner
+falling into a sharp wedge).
 
 Each asserts, from the energy ledger and the final state: no NaN/Inf and no error bit; kinetic +
-potential energy never above its initial value (still walls do no work) beyond a stated
+potential energy never above its initial value plus the work moving walls did, beyond a stated
 tolerance; no particle lost or through a wall; pressure below a justified bound at every frame.
 """
 
@@ -10,10 +12,12 @@ import math
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from matplotlib.path import Path
 
 import jaxfsi as jf
-from jaxfsi.build import time_step_limits
+from jaxfsi.build import COURANT, time_step_limits
 from jaxfsi.probes import Probe
+from jaxfsi.scene import FluidBlock, FluidSpec, Polyline, Scene, WallSpec
 
 RHO, G = 1000.0, 9.81
 
@@ -78,3 +82,61 @@ def test_still_water_float32():
     assert np.max(result.series["peak_speed"]) < 0.01 * math.sqrt(G * depth)
     _assert_hard(result, 100, ((0.0, 0.0), (0.1, 0.0)), 1e-5 * RHO * G * depth**3,
                  2.0 * RHO * G * depth)
+
+
+# The paper's piston at 3 m/s into 0.1 m of water, held for 0.2 s instead of 0.8 s so that a
+# 1.5 m tank holds its stroke (0.9 m): the bore runs onto the dry bed, hits the far wall at
+# t ≈ 0.48 s and runs up it after the piston has stopped.
+BORE = dict(depth=0.1, water_length=0.6, length=1.5, dx=0.01, hold_until=0.3, stop_at=0.4,
+            t_end=0.7)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_piston_bore_hits_the_far_wall(dtype):
+    scene = jf.scenes.piston_bore(dtype=dtype, **BORE)
+    scene = scene.replace(probes=scene.probes + (PeakPressure(name="peak_pressure"),))
+    result = jf.run(scene, save_dt=0.02, progress=False)
+    work = float(result.state.energy.wall_work)
+    assert work > 0.0
+    # Pressure scale: ρu² with u = the scene's expected peak speed 2(U_p + 2 sqrt(gh)), its CFL
+    # speed. The single-particle peak at the impact is 3.1 ρu² (float64); 10 ρu² bounds such
+    # spikes, and a blow-up exceeds it by orders. Energy: the piston's start leaves an excess of
+    # 0.15 % of the work it does (the ledger books the wall's work one step late); 0.5 % bounds it.
+    impact = RHO * scene.fluid.expected_speed**2
+    piston_x = float(np.asarray(result.state.walls.vertices)[-1, 0])
+    _assert_hard(result, 600, ((piston_x, 0.0), (BORE["length"], 0.0)), 0.005 * work,
+                 10.0 * impact)
+    assert np.all(np.asarray(result.state.fluid.x)[:, 1] < scene.params["height"])
+    # The bore has reached the far wall and run up it.
+    assert float(np.max(np.asarray(result.state.fluid.x)[:, 1])) > 2 * BORE["depth"]
+
+
+SHELF = ((0.0, 0.6), (0.0, 0.3), (0.2, 0.3), (0.3, 0.0), (0.45, 0.6))
+
+
+def corner_jet(dx, dtype):
+    """A 0.1 × 0.2 m column on a shelf collapses, shoots over the shelf's convex edge (a 243° corner)
+    and falls into a 40° wedge, where eq. (8) gives the apex a kernel factor of 5.6."""
+    speed = math.sqrt(2 * G * 0.5)  # free fall from the column's top to the wedge's apex
+    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.3), (0.1, 0.5)),), dx=dx, expected_speed=speed)
+    return Scene(name="corner_jet", dim=2, dt=0.9 * COURANT * dx / speed, t_end=0.6,
+                 domain=((-0.02, -0.02), (0.5, 0.7)), gravity=(0.0, -G), fluid=fluid,
+                 walls=WallSpec(polygons=(Polyline(vertices=SHELF),)), dtype=dtype,
+                 probes=(PeakPressure(name="peak_pressure"),))
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_jet_over_a_convex_corner_into_a_wedge(dtype):
+    dx = 0.01
+    scene = corner_jet(dx, dtype)
+    result = jf.run(scene, save_dt=0.02, progress=False)
+    speed = scene.fluid.expected_speed
+    releasable = RHO * 0.02 * G * 0.4  # the column's centre falls 0.4 m to the apex (J/m)
+    x = np.asarray(result.state.fluid.x)
+    # Pressure: ρu² with u the free-fall speed into the apex; 10 ρu² bounds the single-particle
+    # spikes of the impact (measured below 2.5 ρu²). Energy: 0.5 % of the releasable energy.
+    _assert_hard(result, 200, ((-1e-9, -1e-9), (0.45, 0.0)), 0.005 * releasable,
+                 10.0 * RHO * speed**2)
+    inside = Path(SHELF + ((0.45, 0.7), (0.0, 0.7)), closed=True).contains_points(x)
+    assert np.all(inside)
+    assert np.min(x[:, 1]) < 0.1  # the jet has reached the wedge
