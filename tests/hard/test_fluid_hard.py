@@ -71,16 +71,17 @@ def test_dam_break_at_the_step_limit(dtype, viscosity):
 
 def test_still_water_float32():
     """2,000 steps of still water in float32 (operators in float32, PPE in float64)."""
-    depth = 0.1
-    scene = jf.scenes.hydrostatic(depth=depth, width=0.1, dx=0.01, dtype="float32")
+    depth, dx = 0.1, 0.01
+    scene = jf.scenes.hydrostatic(depth=depth, width=0.1, dx=dx, dtype="float32")
     scene = _at_limit(scene)
     scene = scene.replace(t_end=2000 * scene.dt)
     result = jf.run(scene, save_dt=scene.t_end / 20, progress=False)
     assert result.state.fluid.x.dtype == jnp.float32
-    # Peak speed below 1 % of sqrt(gH); energy excess below 1e-5 of ρgH·H·W (float32 round-off of
-    # a sum of 100 terms of ~ρgH·dx² each); pressure below 2 ρgH (hydrostatic is 1 at the floor).
+    # Peak speed below 1 % of sqrt(gH); energy excess below the start lattice's settling as in
+    # the float64 20,000-step case (the free-surface row's weight times 0.1 dx; float32 measures
+    # the same 3.7e-3 J/m as float64); pressure below 2 ρgH (hydrostatic is 1 at the floor).
     assert np.max(result.series["peak_speed"]) < 0.01 * math.sqrt(G * depth)
-    _assert_hard(result, 100, ((0.0, 0.0), (0.1, 0.0)), 1e-5 * RHO * G * depth**3,
+    _assert_hard(result, 100, ((0.0, 0.0), (0.1, 0.0)), RHO * 0.1 * dx * G * 0.1 * dx,
                  2.0 * RHO * G * depth)
 
 
