@@ -39,6 +39,7 @@ import jax
 import numpy as np
 
 import jaxfsi as jf
+from jaxfsi.build import candidate_capacity
 
 RESULTS = Path(__file__).resolve().parent / "results"
 WIDTH = 0.4
@@ -93,7 +94,7 @@ def roomier(scene, growth: int):
     numerics = scene.numerics
     return scene.replace(numerics=dataclasses.replace(
         numerics, neighbour_capacity_multiplier=numerics.neighbour_capacity_multiplier + 0.3 * growth,
-        candidate_capacity=numerics.candidate_capacity * 2**growth))
+        candidate_capacity=candidate_capacity(scene) * 2**growth))
 
 
 def time_chunks(scene, steps: int, repeats: int) -> dict:

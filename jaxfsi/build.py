@@ -129,8 +129,19 @@ def _check_clearance(points, topo, dx: float):
         )
 
 
+#: Default kernel support over dx, by dimension (FluidSpec.h_over_dx).
+H_OVER_DX = {2: 2.4, 3: 2.6}
+#: Default wall-feature slots per particle, by dimension (Numerics.candidate_capacity).
+CANDIDATE_SLOTS = {2: 4, 3: 8}
+
+
+def candidate_capacity(scene: Scene) -> int:
+    """The wall-feature slots per particle that ``scene`` asks for, or its dimension's default."""
+    return scene.numerics.candidate_capacity or CANDIDATE_SLOTS[scene.dim]
+
+
 def _build_walls(scene: Scene, dtype, anchor_spacing, support):
-    capacity, slip = scene.numerics.candidate_capacity, scene.walls.slip
+    capacity, slip = candidate_capacity(scene), scene.walls.slip
     if scene.dim == 3:
         topo = MeshTopology(scene.walls, anchor_spacing, support)
         wphys, wstate = mesh_walls(topo, candidate_capacity=capacity, slip=slip, dtype=dtype)
@@ -179,7 +190,7 @@ def build(scene: Scene):
     if scene.fluid is not None:
         _check_fluid(scene)
         spec = scene.fluid
-        support = spec.h_over_dx * spec.dx
+        support = (spec.h_over_dx or H_OVER_DX[scene.dim]) * spec.dx
         anchor_spacing = ANCHOR_SPACING[scene.dim] * spec.dx
         x = np.concatenate([lattice(b.lo, b.hi, spec.dx) for b in spec.blocks])
         _check_inside(x, scene.domain, "fluid.blocks")

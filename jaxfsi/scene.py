@@ -36,7 +36,9 @@ class FluidSpec:
         density: reference density ρ₀ (kg/m³).
         viscosity: kinematic viscosity ν (m²/s).
         relaxation: the stabilisation coefficient α of eq. (6) (dimensionless, 0 ≤ α < 1).
-        h_over_dx: the cubic spline's support radius ("effective radius" h) over dx; the paper uses 2.4.
+        h_over_dx: the cubic spline's support radius ("effective radius" h) over dx; ``None`` means
+            the paper's 2.4 in 2D and 2.6 in 3D, where at 2.4 the symmetric pressure gradient
+            (10) lets a compressed cubic lattice buckle (docs/walls3d.md).
         surface_threshold: a particle is on the free surface when its number density is below this
             fraction of the full-support value (Asai et al. 2012 use 0.95–0.97).
         hydrostatic_start: start from p = ρ₀ g (y_s − y) instead of p = 0.
@@ -51,7 +53,7 @@ class FluidSpec:
     density: float = 1000.0
     viscosity: float = 1.0e-6
     relaxation: float = 0.005
-    h_over_dx: float = 2.4
+    h_over_dx: float | None = None
     surface_threshold: float = 0.95
     hydrostatic_start: bool = True
     expected_speed: float | None = None
@@ -115,7 +117,9 @@ class Numerics:
     cg_maxiter: int = 2000
     neighbour_skin: float = 0.3
     neighbour_capacity_multiplier: float = 1.3
-    candidate_capacity: int = 8
+    #: Wall features per particle; ``None`` means 4 in 2D and 8 in 3D. A run that needs more grows
+    #: them (and recompiles), so this only trades compile time against time per step.
+    candidate_capacity: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)

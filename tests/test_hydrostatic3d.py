@@ -48,5 +48,7 @@ def test_hydrostatic_column_3d():
     x = np.asarray(result.state.fluid.x)
     assert int(result.state.errors) == 0
     assert np.all((x[:, :2] > 0) & (x[:, :2] < WIDTH)) and np.all(x[:, 2] > 0)
-    # Not asserted: the 2D column's stillness bound (peak speed < 0.02·sqrt(gH)). The 3D column
-    # develops a slow overturning from t ≈ 0.15 s (peak 5–9 cm/s, a known gap: docs/walls3d.md).
+    # Still: the 2D column's bound. It holds at the 3D default h = 2.6 dx; at the paper's 2.4 dx the
+    # symmetric pressure gradient lets the compressed cubic lattice buckle from t ≈ 0.3 s (peak
+    # 5–10 cm/s; docs/walls3d.md).
+    assert np.max(result.series["peak_speed"]) < 0.02 * np.sqrt(G * DEPTH)

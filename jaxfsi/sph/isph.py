@@ -132,6 +132,13 @@ def solve_pressure(rhs, coef, j, deficit, padding, p_guess, *, tol, maxiter):
     return cg.solve(matvec, b, x0=x0, diag=diag, tol=tol, maxiter=maxiter)
 
 
+#: Gauss–Seidel sweeps of the guard over the candidate faces. In a wedge of angle θ, stopping the
+#: approach to one face moves a particle towards the other by cos θ of the correction, so one sweep
+#: leaves particles creeping through an acute apex; each sweep shrinks the remainder by cos²θ
+#: (0.59 at 40°), and four leave 12 % of one sweep's.
+GUARD_SWEEPS = 4
+
+
 class Guard(eqx.Module):
     """What the impermeability guard did in one step.
 
@@ -155,7 +162,8 @@ def impermeability(x, v, dt, feats, cand, mask, clearance_min):
     ``clearance_min`` — or, if it already is, does not shrink. The guard only ever removes approach
     velocity (it never pushes a particle out), so it dissipates energy; the impulse is returned per
     feature so that the exact wall reaction keeps momentum conserved. Slots are treated one after the
-    other, so that two faces of a corner do not both remove the same velocity.
+    other, so that two faces of a corner do not both remove the same velocity, and the sweep over
+    them is repeated ``GUARD_SWEEPS`` times, so that an acute wedge's two faces are both met.
 
     Returns the corrected velocity (N, dim) and the :class:`Guard` record.
     """
@@ -163,14 +171,15 @@ def impermeability(x, v, dt, feats, cand, mask, clearance_min):
     rows = jax.tree.map(lambda a: a[jnp.clip(cand, 0, n_feat - 1)], feats)
     dist, normal, v_wall, valid = jax.vmap(jax.vmap(ierp.clearance, in_axes=(0, None)))(rows, x)
     valid = valid & (cand < n_feat) & mask[:, None]
-    dvs = []
-    for c in range(cand.shape[1]):
-        u_n = jnp.sum((v - v_wall[:, c]) * normal[:, c], axis=-1)
-        slowest = jnp.minimum(0.0, (dist[:, c] - clearance_min) / -dt)
-        dv_n = jnp.where(valid[:, c] & (u_n < slowest), slowest - u_n, 0.0)
-        dv = dv_n[:, None] * normal[:, c]
-        v = v + dv
-        dvs.append(dv)
+    dvs = [jnp.zeros_like(v) for _ in range(cand.shape[1])]
+    for _ in range(GUARD_SWEEPS):
+        for c in range(cand.shape[1]):
+            u_n = jnp.sum((v - v_wall[:, c]) * normal[:, c], axis=-1)
+            slowest = jnp.minimum(0.0, (dist[:, c] - clearance_min) / -dt)
+            dv_n = jnp.where(valid[:, c] & (u_n < slowest), slowest - u_n, 0.0)
+            dv = dv_n[:, None] * normal[:, c]
+            v = v + dv
+            dvs[c] = dvs[c] + dv
     return v, Guard(dv=jnp.stack(dvs, axis=1), v_wall=v_wall)
 
 

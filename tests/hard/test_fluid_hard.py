@@ -135,7 +135,7 @@ def test_jet_over_a_convex_corner_into_a_wedge(dtype):
     releasable = RHO * 0.02 * G * 0.4  # the column's centre falls 0.4 m to the apex (J/m)
     x = np.asarray(result.state.fluid.x)
     # Pressure: ρu² with u the free-fall speed into the apex; 10 ρu² bounds the single-particle
-    # spikes of the impact (measured below 2.5 ρu²). Energy: 0.5 % of the releasable energy.
+    # spikes of the impact (measured 1.2 ρu² at this size). Energy: 0.5 % of the releasable energy.
     _assert_hard(result, 200, ((-1e-9, -1e-9), (0.45, 0.0)), 0.005 * releasable,
                  10.0 * RHO * speed**2)
     inside = Path(SHELF + ((0.45, 0.7), (0.0, 0.7)), closed=True).contains_points(x)
