@@ -5,6 +5,7 @@ import dataclasses
 import pytest
 
 import jaxfsi as jf
+from jaxfsi.build import COURANT
 from jaxfsi.cli import make_scene
 
 
@@ -33,7 +34,7 @@ def test_fluid_overlapping_wall():
 def test_dt_above_cfl_says_by_how_much():
     scene = jf.scenes.hydrostatic(depth=0.1, width=0.1, dx=0.01)
     with pytest.raises(ValueError, match=r"CFL limit .* by 2\.0"):
-        jf.build(scene.replace(dt=2 * 0.25 * 0.01 / scene.fluid.expected_speed))
+        jf.build(scene.replace(dt=2 * COURANT * 0.01 / scene.fluid.expected_speed))
 
 
 def test_dt_above_viscous_limit():

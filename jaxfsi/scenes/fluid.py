@@ -1,4 +1,4 @@
-"""Library fluid scenes: hydrostatic tank and dam break (2D and 3D), piston-driven bore (2D).
+"""Library fluid scenes: hydrostatic tank, dam break and piston-driven bore, 2D and 3D.
 
 In 3D the tank is an open-topped box mesh (``walls.mesh.open_box``), x along the tank, y across,
 z up."""
@@ -10,7 +10,7 @@ import math
 from ..build import COURANT
 from ..scene import FluidBlock, FluidSpec, Numerics, Polyline, Scene, WallSpec
 from ..sph.probes import CGIterations, KineticEnergy, PeakSpeed, SurgeFront, WallPressure
-from ..walls.mesh import MeshTopology, open_box
+from ..walls.mesh import MeshTopology, channel, open_box, piston_plate
 from ..walls.motion import piston
 
 G = 9.81
@@ -120,7 +120,8 @@ def dam_break(*, dim: int = 2, width: float = 0.4, dx: float = 0.01, tank_length
 
 
 def piston_bore(*, dim: int = 2, depth: float = 0.3, water_length: float = 2.0,
-                length: float = 4.0, height: float | None = None, dx: float = 0.02,
+                length: float = 4.0, height: float | None = None,
+                breadth: float | None = None, dx: float = 0.02,
                 peak_velocity: float = 3.0, ramp_up: float = 0.1, hold_until: float = 0.9,
                 stop_at: float = 1.0, dt: float | None = None, t_end: float = 1.5,
                 relaxation: float = 0.005, viscosity: float = 1.0e-6,
@@ -129,8 +130,9 @@ def piston_bore(*, dim: int = 2, depth: float = 0.3, water_length: float = 2.0,
     (default 10 × depth; the paper's tank is closed too), pushed from the left by the paper's
     piston (ramp to ``peak_velocity`` over ``ramp_up``, hold to ``hold_until``, stop at
     ``stop_at``; §5(1): 3 m/s, 0.1, 0.9, 1.0 s). The bore runs onto the dry bed and into the far
-    wall. The piston's stroke must leave the water room: an error says when it does not."""
-    _check_dim(dim, available=(2,))
+    wall. The piston's stroke must leave the water room: an error says when it does not. In 3D the
+    channel spans ``breadth`` across (default: ``depth``)."""
+    _check_dim(dim)
     height = height or 10.0 * depth
     stroke = peak_velocity * (stop_at + hold_until - ramp_up) / 2.0
     room = (length - stroke) * height
@@ -142,20 +144,27 @@ def piston_bore(*, dim: int = 2, depth: float = 0.3, water_length: float = 2.0,
     if water_length > length:
         raise ValueError(f"water_length={water_length} m: longer than the tank ({length} m)")
     speed = peak_velocity + 2.0 * math.sqrt(G * depth)
-    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0), (water_length, depth)),), dx=dx,
+    across = () if dim == 2 else (breadth or depth,)
+    fluid = FluidSpec(blocks=(FluidBlock((0.0,) * dim, (water_length, *across, depth)),), dx=dx,
                       relaxation=relaxation, viscosity=viscosity, expected_speed=2.0 * speed)
-    # The piston is its own wall, between floor and lid, which both reach back behind its start so
-    # that the tank stays closed while it moves.
-    tank = Polyline(vertices=((-dx, 0.0), (length, 0.0), (length, height), (-dx, height)))
-    pusher = Polyline(vertices=((0.0, height), (0.0, 0.0)), motion=piston(
-        peak_velocity=peak_velocity, ramp_up=ramp_up, hold_until=hold_until, stop_at=stop_at))
+    motion = piston(peak_velocity=peak_velocity, ramp_up=ramp_up, hold_until=hold_until,
+                    stop_at=stop_at, direction=(1.0,) + (0.0,) * (dim - 1))
+    # The piston is its own wall, between floor and lid (and side walls), which all reach back
+    # behind its start so that the tank stays closed while it moves.
+    if dim == 2:
+        tank = Polyline(vertices=((-dx, 0.0), (length, 0.0), (length, height), (-dx, height)))
+        pusher = Polyline(vertices=((0.0, height), (0.0, 0.0)), motion=motion)
+    else:
+        tank = channel((-dx, 0.0, 0.0), (length, *across, height))
+        pusher = piston_plate(0.0, (0.0, 0.0), (*across, height), motion)
     probes = (KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"),
               PeakSpeed(name="peak_speed"))
     return Scene(
         name="piston_bore", dim=dim, dt=dt or _dt(dx, 2.0 * speed, 0.9), t_end=t_end,
-        domain=((-3 * dx, -3 * dx), (length + 3 * dx, height + 3 * dx)), gravity=(0.0, -G),
+        domain=_domain((length, *across), height, 3 * dx), gravity=_gravity(dim),
         fluid=fluid, walls=WallSpec(polygons=(tank, pusher)), probes=probes, dtype=dtype,
+        numerics=Numerics(**({"candidate_capacity": 12} if dim == 3 else {})),
         params=dict(dim=dim, depth=depth, water_length=water_length, length=length,
-                    height=height, dx=dx, peak_velocity=peak_velocity, ramp_up=ramp_up,
-                    hold_until=hold_until, stop_at=stop_at),
+                    height=height, breadth=breadth, dx=dx, peak_velocity=peak_velocity,
+                    ramp_up=ramp_up, hold_until=hold_until, stop_at=stop_at),
     )

@@ -34,6 +34,22 @@ def open_box(lo, hi, motion=None) -> Mesh:
     return Mesh(vertices=tuple(bottom + top), faces=faces, motion=motion)
 
 
+def channel(lo, hi) -> Mesh:
+    """A closed rectangular channel ``[lo, hi]`` (m), z up, open only at its x = x0 end, where a
+    piston (:func:`piston_plate`) closes it: the faces of :func:`open_box` without its x = x0 wall,
+    plus the lid (4, 7, 6, 5)."""
+    box = open_box(lo, hi)
+    return Mesh(vertices=box.vertices, faces=box.faces[:4] + ((4, 7, 6, 5),))
+
+
+def piston_plate(x, lo, hi, motion) -> Mesh:
+    """A plate at x = ``x`` (m) across the channel section [lo, hi] (the (y, z) corners), facing +x,
+    moved by ``motion``."""
+    (y0, z0), (y1, z1) = lo, hi
+    vertices = ((x, y0, z0), (x, y1, z0), (x, y1, z1), (x, y0, z1))
+    return Mesh(vertices=vertices, faces=((0, 1, 2, 3),), motion=motion)
+
+
 def mesh_walls(topo: "MeshTopology", *, candidate_capacity: int, slip: bool, dtype):
     """The static :class:`MeshPhysics` and the initial, resting :class:`MeshState` of a topology."""
     physics = MeshPhysics(

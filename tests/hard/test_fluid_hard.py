@@ -101,8 +101,9 @@ def test_piston_bore_hits_the_far_wall(dtype):
     assert work > 0.0
     # Pressure scale: ρu² with u = the scene's expected peak speed 2(U_p + 2 sqrt(gh)), its CFL
     # speed. The single-particle peak at the impact is 3.1 ρu² (float64); 10 ρu² bounds such
-    # spikes, and a blow-up exceeds it by orders. Energy: the piston's start leaves an excess of
-    # 0.15 % of the work it does (the ledger books the wall's work one step late); 0.5 % bounds it.
+    # spikes, and a blow-up exceeds it by orders. Energy: an excess of 0.15 % of the piston's work
+    # arises during its start (t < 0.06 s) and then stays constant; 0.5 % bounds it. Its cause is
+    # not yet known (a known gap: the force on the accelerating piston depends on dt).
     impact = RHO * scene.fluid.expected_speed**2
     piston_x = float(np.asarray(result.state.walls.vertices)[-1, 0])
     _assert_hard(result, 600, ((piston_x, 0.0), (BORE["length"], 0.0)), 0.005 * work,
@@ -141,3 +142,20 @@ def test_jet_over_a_convex_corner_into_a_wedge(dtype):
     inside = Path(SHELF + ((0.45, 0.7), (0.0, 0.7)), closed=True).contains_points(x)
     assert np.all(inside)
     assert np.min(x[:, 1]) < 0.1  # the jet has reached the wedge
+
+
+def test_piston_bore_3d_starts_cleanly():
+    """The same bore in a 3D channel 0.1 m across (750 particles), through the piston's start
+    (0.1 s, 140 steps): the 3D scene with a moving mesh. Its full run into the far wall (0.75 s,
+    1035 steps) takes 5 min here and is reported, not tested: no error, energy excess 0.4 % of the
+    piston's work, peak speed 8.7 m/s at the impact. Energy: the excess arises during the start, as
+    in 2D, here 1.3 % of the work done by 0.1 s; 2 % bounds it (the same known gap)."""
+    scene = jf.scenes.piston_bore(dim=3, breadth=0.1, **{**BORE, "dx": 0.02, "t_end": 0.1})
+    scene = scene.replace(probes=scene.probes + (PeakPressure(name="peak_pressure"),))
+    result = jf.run(scene, save_dt=0.02, progress=False)
+    work = float(result.state.energy.wall_work)
+    piston_x = float(np.asarray(result.state.walls.vertices)[-1, 0])
+    _assert_hard(result, 750, ((piston_x, 0.0), (BORE["length"], 0.0)), 0.02 * work,
+                 10.0 * RHO * scene.fluid.expected_speed**2)
+    x = np.asarray(result.state.fluid.x)
+    assert np.all((x[:, 1] > 0.0) & (x[:, 1] < 0.1) & (x[:, 2] < scene.params["height"]))
