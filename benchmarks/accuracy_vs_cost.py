@@ -23,6 +23,10 @@ compile excluded) goes to ``benchmarks/results/accuracy_vs_cost_<case>[_quick].p
     python benchmarks/accuracy_vs_cost.py --quick    # a few minutes: 10 and 20 across, base 10, 0.5 s still water
     python benchmarks/accuracy_vs_cost.py            # 10, 20, 40 across, base 20
     python benchmarks/accuracy_vs_cost.py --full     # adds 80 across
+    python benchmarks/accuracy_vs_cost.py --cases frame   # the frame part: benchmarks/accuracy_frame.py
+
+The frame part (ASI-Gauss against conventional elements: tip and collapse-load error against elements per
+member and load step, error against wall time) lives in ``accuracy_frame.py``; ``--cases frame`` runs it.
 """
 
 from __future__ import annotations
@@ -224,7 +228,8 @@ def parse_args(argv=None):
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="10 and 20 across, base 10, 0.5 s of still water")
     size.add_argument("--full", action="store_true", help="add 80 across to the spacing sweep")
-    p.add_argument("--cases", default="hydrostatic,dam_break", help="comma-separated subset")
+    p.add_argument("--cases", default="hydrostatic,dam_break",
+                   help="comma-separated subset of hydrostatic, dam_break, frame")
     p.add_argument("--reference", default=str(DEFAULT_REF), help="reference CSV (source,T,Z_over_L)")
     return p.parse_args(argv)
 
@@ -239,7 +244,15 @@ def main(argv=None):
     info = machine()
     report = {"command": command, "machine": info, "cases": {}}
     RESULTS.mkdir(parents=True, exist_ok=True)
-    for case in [c.strip() for c in args.cases.split(",") if c.strip()]:
+    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+    if "frame" in cases:
+        import accuracy_frame
+
+        accuracy_frame.main()  # writes its own accuracy_frame.json and .png
+        cases.remove("frame")
+        if not cases:
+            return
+    for case in cases:
         done: dict[Setting, dict] = {}
         table = {}
         for sweep, settings in sweeps(spacings, base_across).items():
