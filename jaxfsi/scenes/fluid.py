@@ -51,6 +51,13 @@ def _check_dim(dim, available=(2, 3)):
         raise ValueError(f"dim={dim}: this scene is available for dim in {available}; use one of those")
 
 
+def _narrow_tank_numerics(dim, **settings) -> Numerics:
+    """Numerics for a tank a few dx across: in 3D a particle in a corner of it sees the end wall,
+    the floor and both side walls, five edges and two vertices, eleven features, beyond the 3D
+    default of eight candidate slots (growing them at run time would recompile)."""
+    return Numerics(**settings, **({"candidate_capacity": 12} if dim == 3 else {}))
+
+
 def _gravity(dim):
     return (0.0,) * (dim - 1) + (-G,)
 
@@ -106,9 +113,7 @@ def dam_break(*, dim: int = 2, width: float = 0.4, dx: float = 0.01, tank_length
         CGIterations(name="cg_iterations"),
     )
     t_default = 3.0 / math.sqrt(2.0 * G / width)
-    # A particle in a back corner of a narrow 3D tank sees the back wall, the floor and both side
-    # walls, five edges and two vertices: eleven features, beyond the default eight slots.
-    numerics = Numerics(cg_tol=cg_tol, **({"candidate_capacity": 12} if dim == 3 else {}))
+    numerics = _narrow_tank_numerics(dim, cg_tol=cg_tol)
     return Scene(
         name="dam_break", dim=dim, dt=dt or _dt(dx, speed, 0.9), t_end=t_end or t_default,
         domain=_domain((length, *across), height, 3 * dx), gravity=_gravity(dim), fluid=fluid,
@@ -163,7 +168,7 @@ def piston_bore(*, dim: int = 2, depth: float = 0.3, water_length: float = 2.0,
         name="piston_bore", dim=dim, dt=dt or _dt(dx, 2.0 * speed, 0.9), t_end=t_end,
         domain=_domain((length, *across), height, 3 * dx), gravity=_gravity(dim),
         fluid=fluid, walls=WallSpec(polygons=(tank, pusher)), probes=probes, dtype=dtype,
-        numerics=Numerics(**({"candidate_capacity": 12} if dim == 3 else {})),
+        numerics=_narrow_tank_numerics(dim),
         params=dict(dim=dim, depth=depth, water_length=water_length, length=length,
                     height=height, breadth=breadth, dx=dx, peak_velocity=peak_velocity,
                     ramp_up=ramp_up, hold_until=hold_until, stop_at=stop_at),
