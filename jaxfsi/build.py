@@ -143,6 +143,17 @@ def candidate_capacity(scene: Scene) -> int:
     return scene.numerics.candidate_capacity or CANDIDATE_SLOTS[scene.dim]
 
 
+def wall_rows(scene: Scene, x, topo, reach: float) -> int:
+    """Rows for the mirrored pairs (``Numerics.wall_rows``): those asked for, else twice the
+    particles within ``reach`` (m) of a wall at the start — flows spread along walls — and at
+    least a quarter of all particles, at most all of them."""
+    n = len(x)
+    if scene.numerics.wall_rows is not None:
+        return min(scene.numerics.wall_rows, n)
+    dist, _ = topo.distances(x)
+    return min(n, max(2 * int(np.sum(dist < reach)), n // 4, 1))
+
+
 def _build_walls(scene: Scene, dtype, anchor_spacing, support):
     capacity, slip = candidate_capacity(scene), scene.walls.slip
     if scene.dim == 3:
@@ -205,16 +216,21 @@ def build(scene: Scene):
             model = Model(dt=model.dt, gravity=model.gravity, walls=wmodel)
             state = State(t=state.t, step=state.step, errors=state.errors, walls=wstate)
         lo, hi = (np.asarray(c, float) for c in scene.domain)
+        cutoff = support + 0.5 * anchor_spacing
+        skin = scene.numerics.neighbour_skin * spec.dx
+        # A particle has candidate features when an anchor is within the list's cutoff plus skin.
+        reach = cutoff + skin + 0.5 * anchor_spacing
         fphys = FluidPhysics(
             n_particles=len(x),
             support=support,
-            cutoff=support + 0.5 * anchor_spacing,
+            cutoff=cutoff,
             box=tuple(float(v) for v in hi - lo),
             origin=tuple(float(v) for v in lo),
-            skin=scene.numerics.neighbour_skin * spec.dx,
+            skin=skin,
             capacity_multiplier=scene.numerics.neighbour_capacity_multiplier,
             cg_maxiter=scene.numerics.cg_maxiter,
             viscous=spec.viscosity > 0,
+            wall_rows=0 if topo is None else wall_rows(scene, x, topo, reach),
         )
         n0, laplacian_full = full_support_sums(scene.dim, spec.dx, support)
         fmodel = FluidModel(

@@ -23,10 +23,12 @@ class ErrorBit(enum.IntFlag):
     PARTICLE_ESCAPE = 1 << 5
     FRACTURE_SLOTS_EXHAUSTED = 1 << 6
     CONTACT_OVERFLOW = 1 << 7
+    WALL_ROWS_OVERFLOW = 1 << 8
 
 
 #: Bits that a re-allocation and re-run of the chunk can cure.
-RECOVERABLE = ErrorBit.NEIGHBOUR_OVERFLOW | ErrorBit.CANDIDATE_OVERFLOW | ErrorBit.CONTACT_OVERFLOW
+RECOVERABLE = (ErrorBit.NEIGHBOUR_OVERFLOW | ErrorBit.CANDIDATE_OVERFLOW
+               | ErrorBit.CONTACT_OVERFLOW | ErrorBit.WALL_ROWS_OVERFLOW)
 
 _STAGE_OF = {
     ErrorBit.NEIGHBOUR_OVERFLOW: "neighbour update (fluid-fluid list)",
@@ -37,6 +39,7 @@ _STAGE_OF = {
     ErrorBit.PARTICLE_ESCAPE: "position update (a particle left the domain)",
     ErrorBit.FRACTURE_SLOTS_EXHAUSTED: "fracture (no spare node slots)",
     ErrorBit.CONTACT_OVERFLOW: "contact candidate list",
+    ErrorBit.WALL_ROWS_OVERFLOW: "neighbour update (more near-wall particles than wall-pair rows)",
 }
 
 

@@ -63,14 +63,22 @@ def _with_more_candidates(physics):
     return eqx.tree_at(lambda p: p.walls, physics, walls)
 
 
+def _with_more_wall_rows(physics):
+    """The same physics with half as many more near-wall rows (a static shape), at most N."""
+    fluid = physics.fluid
+    rows = min(fluid.n_particles, fluid.wall_rows + max(fluid.wall_rows // 2, 1))
+    return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, wall_rows=rows))
+
+
 def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations):
     """One chunk; on neighbour/candidate overflow re-allocate from the chunk's start and re-run.
     Returns the new state, the run time, the re-allocations and the physics (more candidate slots
-    after a candidate overflow)."""
+    or near-wall rows after their overflow)."""
     reallocations = 0
     while True:
         key = (state.nbrs.idx.shape if state.nbrs is not None else None,
-               None if physics.walls is None else physics.walls.candidate_capacity)
+               None if physics.walls is None else physics.walls.candidate_capacity,
+               None if physics.fluid is None else physics.fluid.wall_rows)
         if key not in compiled:
             t0 = time.perf_counter()
             compiled[key] = _chunk.lower(physics, model, state, n_steps).compile()
@@ -90,6 +98,8 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations):
         reallocations += 1
         if fresh & ErrorBit.CANDIDATE_OVERFLOW:
             physics = _with_more_candidates(physics)
+        if fresh & ErrorBit.WALL_ROWS_OVERFLOW:
+            physics = _with_more_wall_rows(physics)
         if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
             state = _with_new_neighbours(physics, state, reallocations)
 

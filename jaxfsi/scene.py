@@ -120,6 +120,10 @@ class Numerics:
     #: Wall features per particle; ``None`` means 4 in 2D and 8 in 3D. A run that needs more grows
     #: them (and recompiles), so this only trades compile time against time per step.
     candidate_capacity: int | None = None
+    #: Rows of the mirrored-pair arrays, one per particle near a wall; ``None`` means twice the
+    #: particles near a wall at the start, at least a quarter of all (``build.wall_rows``). A run
+    #: that needs more grows them by half (and recompiles).
+    wall_rows: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)

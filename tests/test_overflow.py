@@ -47,3 +47,28 @@ def test_candidate_overflow_grows_the_slots_and_recovers():
     assert int(recovered.errors) == 0
     scale = np.abs(np.asarray(reference.fluid.x)).max()
     assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale
+
+
+def test_wall_rows_overflow_grows_the_rows_and_recovers():
+    """Too few near-wall rows (10 where about 60 particles sit near a wall) are grown and the
+    chunk re-run; the result matches a run whose rows cover every particle, which is the
+    uncompacted mirrored-pair computation: compaction drops only triples of zero weight."""
+    scene = jf.scenes.hydrostatic(depth=0.1, width=0.1, dx=0.01)
+    physics_few, model, state = jf.build(scene.replace(numerics=jf.Numerics(wall_rows=10)))
+    physics_all, _, _ = jf.build(scene.replace(numerics=jf.Numerics(wall_rows=10**6)))
+    assert physics_few.fluid.wall_rows == 10
+    assert physics_all.fluid.wall_rows == physics_all.fluid.n_particles
+
+    overflowed = simulate(physics_few, model, state, 1)
+    assert int(overflowed.errors) & ErrorBit.WALL_ROWS_OVERFLOW
+
+    recovered, _, reallocations, grown = _run_chunk(physics_few, model, state, 20, {}, 10)
+    reference, _, _, _ = _run_chunk(physics_all, model, state, 20, {}, 5)
+    assert reallocations >= 1 and grown.fluid.wall_rows > 10
+    assert int(recovered.errors) == 0
+    scale = np.abs(np.asarray(reference.fluid.x)).max()
+    assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale
+    p_scale = np.abs(np.asarray(reference.fluid.p)).max()
+    assert np.abs(np.asarray(recovered.fluid.p) - np.asarray(reference.fluid.p)).max() < 1e-8 * p_scale
+    np.testing.assert_allclose(np.asarray(recovered.walls.force), np.asarray(reference.walls.force),
+                               rtol=1e-9, atol=1e-9 * np.abs(np.asarray(reference.walls.force)).max())

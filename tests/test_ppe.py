@@ -6,7 +6,7 @@ import numpy as np
 
 import jaxfsi as jf
 from jaxfsi.sph import isph, stage
-from jaxfsi.sph.pairs import fluid_pairs, wall_pairs
+from jaxfsi.sph.pairs import fluid_pairs, near_wall_rows, wall_pairs
 from jaxfsi.sph import neighbours
 from jaxfsi.walls import ierp
 
@@ -25,7 +25,9 @@ def _operator():
     fp, _ = fluid_pairs(x, state.fluid.mask, idx, physics.fluid.support, model.fluid.volume)
     feats = ierp.features(physics.walls, state.walls)
     cand, _ = neighbours.candidates(idx, n, state.walls.anchor_features, physics.walls.n_features, 8)
-    wp, _ = wall_pairs(x, state.fluid.v, state.fluid.mask, fp, feats, cand,
+    rows, too_many = near_wall_rows(cand, state.fluid.mask, physics.walls.n_features, n)
+    assert not too_many
+    wp, _ = wall_pairs(x, state.fluid.v, state.fluid.mask, fp, feats, cand, rows,
                        physics.fluid.support, model.fluid.volume, model.gravity, model.dt)
     coef = isph.ppe_coefficients(fp, wp)
     return coef, fp.j, n

@@ -58,8 +58,9 @@ def laplacian_vector(u, fp: FluidPairs, wp: WallPairs | None, slip: bool):
     total = jnp.sum(fp.lap[..., None] * (u[fp.j] - u[:, None, :]), axis=1)
     if wp is None:
         return total, None
-    per_triple = wp.lap[..., None] * (_wall_ghosts(u, wp, slip) - u[:, None, None, :])
-    return total + jnp.sum(per_triple, axis=(1, 2)), per_triple
+    i, _ = wp.row_particles(u.shape[0])
+    per_triple = wp.lap[..., None] * (_wall_ghosts(u, wp, slip) - u[i][:, None, None, :])
+    return total + wp.to_particles(jnp.sum(per_triple, axis=(1, 2)), u.shape[0]), per_triple
 
 
 def divergence(u, fp: FluidPairs, wp: WallPairs | None):
@@ -74,15 +75,18 @@ def divergence(u, fp: FluidPairs, wp: WallPairs | None):
     total = jnp.sum(fp.gw * (u[fp.j] - u[:, None, :]), axis=(1, 2))
     if wp is None:
         return total
+    i, _ = wp.row_particles(u.shape[0])
     ghosts = u[wp.j][:, :, None, :]
-    return total + jnp.sum(wp.gw * (ghosts - u[:, None, None, :]), axis=(1, 2, 3))
+    per_row = jnp.sum(wp.gw * (ghosts - u[i][:, None, None, :]), axis=(1, 2, 3))
+    return total + wp.to_particles(per_row, u.shape[0])
 
 
-def neumann_source(wp: WallPairs, density):
-    """ρ₀ Σ lap · head (Pa/m²): the part of ∇²p (eq. 5) that the ghosts' pressure head adds to the
-    mirrored pairs, which carry p_j + ρ₀·head. It is known before the solve, so it moves to the
-    right-hand side, and the PPE and the projection see the same ghost pressure."""
-    return density * jnp.sum(wp.lap * wp.head, axis=(1, 2))
+def neumann_source(wp: WallPairs, density, n: int):
+    """ρ₀ Σ lap · head (Pa/m²) on each of the n particles: the part of ∇²p (eq. 5) that the
+    ghosts' pressure head adds to the mirrored pairs, which carry p_j + ρ₀·head. It is known
+    before the solve, so it moves to the right-hand side, and the PPE and the projection see the
+    same ghost pressure."""
+    return wp.to_particles(density * jnp.sum(wp.lap * wp.head, axis=(1, 2)), n)
 
 
 def pressure_acceleration(p, density, fp: FluidPairs, wp: WallPairs | None):
@@ -93,9 +97,10 @@ def pressure_acceleration(p, density, fp: FluidPairs, wp: WallPairs | None):
     total = -jnp.sum(fp.gw * pij[..., None], axis=1)
     if wp is None:
         return total, None
-    pw = (p[:, None] + p[wp.j])[:, :, None] / density + wp.head
+    i, _ = wp.row_particles(p.shape[0])
+    pw = (p[i][:, None] + p[wp.j])[:, :, None] / density + wp.head
     per_triple = -wp.gw * pw[..., None]
-    return total + jnp.sum(per_triple, axis=(1, 2)), per_triple
+    return total + wp.to_particles(jnp.sum(per_triple, axis=(1, 2)), p.shape[0]), per_triple
 
 
 def ppe_coefficients(fp: FluidPairs, wp: WallPairs | None):
@@ -105,7 +110,7 @@ def ppe_coefficients(fp: FluidPairs, wp: WallPairs | None):
     if wp is None:
         return coef
     wall = jnp.sum(wp.lap, axis=2)
-    return coef + wall[:, :-1]  # the last slot is i's own ghost: pᵢ − pᵢ = 0
+    return coef + wp.to_particles(wall[:, :-1], coef.shape[0])  # the last slot is i's own ghost
 
 
 def solve_pressure(rhs, coef, j, deficit, padding, p_guess, *, tol, maxiter):
@@ -185,11 +190,12 @@ def impermeability(x, v, dt, feats, cand, mask, clearance_min):
 
 def wall_loads(per_triple_accel, mass, wp: WallPairs, n_features: int, guard: Guard, dt):
     """Sum −m aᵢ over the triples of each feature, and the guard's impulses −m Δv/Δt: the force
-    each feature receives (eq. 25), per (particle, feature) for the moments, and the power the walls
-    put into the fluid."""
-    f_triple = -mass * per_triple_accel  # (N, K+1, C, dim): force on the wall
-    f_guard = -mass * guard.dv / dt  # (N, C, dim)
-    f_ic = jnp.sum(f_triple, axis=1) + f_guard
+    each feature receives (eq. 25), per (near-wall row, feature) for the moments, and the power the
+    walls put into the fluid."""
+    f_triple = -mass * per_triple_accel  # (R, K+1, C, dim): force on the wall
+    f_guard = -mass * guard.dv / dt  # (N, C, dim); non-zero on near-wall rows only
+    i, real = wp.row_particles(guard.dv.shape[0])
+    f_ic = jnp.sum(f_triple, axis=1) + jnp.where(real[:, None, None], f_guard[i], 0.0)
     ids = wp.feature.reshape(-1)
     force = jax.ops.segment_sum(f_ic.reshape(-1, f_ic.shape[-1]), ids, num_segments=n_features + 1)
     power = -jnp.sum(f_triple * wp.v_wall) - jnp.sum(f_guard * guard.v_wall)

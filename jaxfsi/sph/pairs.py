@@ -32,18 +32,22 @@ class FluidPairs(eqx.Module):
 
 
 class WallPairs(eqx.Module):
-    """Mirrored pairs: for every particle i, every neighbour slot plus i itself (its own ghost),
-    and every candidate feature.
+    """Mirrored pairs: for every near-wall particle i (a row), every neighbour slot plus i itself
+    (its own ghost), and every candidate feature.
+
+    Only the R particles that have a candidate feature get a row (``near_wall_rows``): far from
+    the walls every triple's weight is zero, and in a dam break nine particles in ten are far.
 
     Attributes:
-        j: (N, K+1) partner index (last slot is i itself).
-        feature: (N, C) candidate feature ids (padding = n_features).
-        weight: (N, K+1, C) IERP weight of the triple (0 where it does not act).
-        gw: (N, K+1, C, dim) weight · V ∇_i W(x_i − M x_j).
-        lap: (N, K+1, C) weight · V · 2|dW/dr|/r at the mirrored distance.
-        v_wall: (N, K+1, C, dim) wall velocity where the pair interacts.
-        normal: (N, K+1, C, dim) reflection normal (slip ghosts), zero for point mirrors.
-        head: (N, K+1, C) [(g − a_wall) + max(0, (v_j − v_wall)·e)/Δt]·(M x_j − x_j) (m²/s²),
+        rows: (R,) the particle of each row (padding = N).
+        j: (R, K+1) partner index (last slot is i itself).
+        feature: (R, C) candidate feature ids (padding = n_features).
+        weight: (R, K+1, C) IERP weight of the triple (0 where it does not act).
+        gw: (R, K+1, C, dim) weight · V ∇_i W(x_i − M x_j).
+        lap: (R, K+1, C) weight · V · 2|dW/dr|/r at the mirrored distance.
+        v_wall: (R, K+1, C, dim) wall velocity where the pair interacts.
+        normal: (R, K+1, C, dim) reflection normal (slip ghosts), zero for point mirrors.
+        head: (R, K+1, C) [(g − a_wall) + max(0, (v_j − v_wall)·e)/Δt]·(M x_j − x_j) (m²/s²),
             e the unit vector from x_j to its mirror: the ghost's pressure exceeds p_j by ρ₀ times
             this, in the PPE's Laplacian and in the projection's gradient alike. It is the
             projection's Neumann condition — the wall-normal pressure gradient that cancels, within
@@ -52,18 +56,36 @@ class WallPairs(eqx.Module):
             ghosts carry v_j unchanged). The gravity part holds still water up; the
             approach part is one-sided: walls push against an approach and never pull a particle
             that leaves (a wall has no tension).
-        contact: (N, C, dim) nearest point of each feature to particle i (eq. 25's point).
+        contact: (R, C, dim) nearest point of each feature to particle i (eq. 25's point).
     """
 
-    j: Int[Array, "n k1"]
-    feature: Int[Array, "n c"]
-    weight: Float[Array, "n k1 c"]
-    gw: Float[Array, "n k1 c d"]
-    lap: Float[Array, "n k1 c"]
-    v_wall: Float[Array, "n k1 c d"]
-    normal: Float[Array, "n k1 c d"]
-    head: Float[Array, "n k1 c"]
-    contact: Float[Array, "n c d"]
+    rows: Int[Array, " r"]
+    j: Int[Array, "r k1"]
+    feature: Int[Array, "r c"]
+    weight: Float[Array, "r k1 c"]
+    gw: Float[Array, "r k1 c d"]
+    lap: Float[Array, "r k1 c"]
+    v_wall: Float[Array, "r k1 c d"]
+    normal: Float[Array, "r k1 c d"]
+    head: Float[Array, "r k1 c"]
+    contact: Float[Array, "r c d"]
+
+    def row_particles(self, n: int):
+        """Each row's particle index clipped into range, and whether the row is real."""
+        return jnp.clip(self.rows, 0, n - 1), self.rows < n
+
+    def to_particles(self, per_row, n: int):
+        """Scatter a per-row quantity (R, ...) onto the N particles (zero off the rows)."""
+        out = jnp.zeros((n,) + per_row.shape[1:], per_row.dtype)
+        return out.at[self.rows].add(per_row, mode="drop")
+
+
+def near_wall_rows(cand, mask, n_features: int, capacity: int):
+    """The particles with at least one candidate feature, packed into ``capacity`` rows (padding
+    = N), and whether there were more of them than rows (the WALL_ROWS_OVERFLOW condition)."""
+    near = jnp.any(cand < n_features, axis=1) & mask
+    (rows,) = jnp.nonzero(near, size=capacity, fill_value=cand.shape[0])
+    return rows.astype(jnp.int32), jnp.sum(near) > capacity
 
 
 def _kernel_terms(d, support, dim, volume):
@@ -88,17 +110,21 @@ def fluid_pairs(x, mask, idx, support: float, volume):
     return pairs, wsum
 
 
-def wall_pairs(x, v, mask, fluid: FluidPairs, feats, cand, support: float, volume, gravity, dt):
-    """Mirrored pair weights for every (particle, neighbour or self, candidate feature) triple,
-    and the wall part of each particle's kernel sum; ``v`` (m/s) and ``dt`` (s) enter the
-    ghosts' pressure head (see :class:`WallPairs`)."""
+def wall_pairs(x, v, mask, fluid: FluidPairs, feats, cand, rows, support: float, volume, gravity,
+               dt):
+    """Mirrored pair weights for every (near-wall particle, neighbour or self, candidate feature)
+    triple, and the wall part of each particle's kernel sum; ``rows`` come from
+    :func:`near_wall_rows`, ``v`` (m/s) and ``dt`` (s) enter the ghosts' pressure head (see
+    :class:`WallPairs`)."""
     n, dim = x.shape
-    self_j = jnp.arange(n)[:, None]
-    j = jnp.concatenate([fluid.j, self_j], axis=1)
-    ok = jnp.concatenate([fluid.ok, mask[:, None]], axis=1)
     n_feat = feats.kind.shape[0]
-    cand_ok = cand < n_feat
-    feat_rows = jax.tree.map(lambda a: a[jnp.clip(cand, 0, n_feat - 1)], feats)
+    real = rows < n
+    i = jnp.clip(rows, 0, n - 1)
+    j = jnp.concatenate([fluid.j[i], i[:, None]], axis=1)
+    ok = jnp.concatenate([fluid.ok[i], mask[i][:, None]], axis=1) & real[:, None]
+    feature = jnp.where(real[:, None], cand[i], n_feat)
+    cand_ok = feature < n_feat
+    feat_rows = jax.tree.map(lambda a: a[jnp.clip(feature, 0, n_feat - 1)], feats)
 
     def per_particle(x_i, x_js, v_js, feat_i, ok_i, cand_ok_i):
         def per_feature(feat):
@@ -113,12 +139,13 @@ def wall_pairs(x, v, mask, fluid: FluidPairs, feats, cand, support: float, volum
         return weight, x_m, v_wall, normal, head, contact
 
     weight, x_m, v_wall, normal, head, contact = jax.vmap(per_particle)(
-        x, x[j], v[j], feat_rows, ok, cand_ok
+        x[i], x[j], v[j], feat_rows, ok, cand_ok
     )
-    w, gw, lap = _kernel_terms(x[:, None, None, :] - x_m, support, dim, volume)
+    w, gw, lap = _kernel_terms(x[i][:, None, None, :] - x_m, support, dim, volume)
     pairs = WallPairs(
+        rows=rows,
         j=j,
-        feature=cand,
+        feature=feature,
         weight=weight,
         gw=gw * weight[..., None],
         lap=lap * weight,
@@ -127,4 +154,4 @@ def wall_pairs(x, v, mask, fluid: FluidPairs, feats, cand, support: float, volum
         head=head * (weight != 0.0),
         contact=contact,
     )
-    return pairs, jnp.sum(w * weight, axis=(1, 2))
+    return pairs, pairs.to_particles(jnp.sum(w * weight, axis=(1, 2)), n)

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from ..errors import ErrorBit, flag
 from ..walls import ierp
 from . import isph, neighbours
-from .pairs import fluid_pairs, wall_pairs
+from .pairs import fluid_pairs, near_wall_rows, wall_pairs
 
 
 class FluidStep(eqx.Module):
@@ -54,8 +54,10 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
             idx, n, state.walls.anchor_features, physics.walls.n_features,
             physics.walls.candidate_capacity,
         )
-        errors = errors | bit
-        wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, cand, fp_static.support,
+        rows, too_many = near_wall_rows(cand, fl.mask, physics.walls.n_features,
+                                        fp_static.wall_rows)
+        errors = errors | bit | flag(too_many, ErrorBit.WALL_ROWS_OVERFLOW)
+        wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, cand, rows, fp_static.support,
                                    fm.volume.astype(dtype), model.gravity.astype(dtype), dt)
         wsum = wsum + wsum_wall
 
@@ -79,11 +81,11 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     relax = jnp.where(surface, 0.0, fm.relaxation * density * (1.0 - wsum / fm.n0) / dt**2)
     rhs = density / dt * div + relax
     if wp is not None:
-        rhs = rhs - isph.neumann_source(wp, density)
+        rhs = rhs - isph.neumann_source(wp, density, n)
     coef = isph.ppe_coefficients(fp, wp)
     present = jnp.sum(coef, axis=1)
     if wp is not None:
-        present = present + jnp.sum(wp.lap[:, -1, :], axis=1)  # i's own ghosts fill support too
+        present = present + wp.to_particles(jnp.sum(wp.lap[:, -1, :], axis=1), n)  # own ghosts
     deficit = jnp.maximum(fm.laplacian_full - present, 0.0).astype(jnp.float64)
     p64, iterations, residual = isph.solve_pressure(
         rhs, coef, fp.j, deficit, ~fl.mask, fl.p, tol=fm.cg_tol, maxiter=fp_static.cg_maxiter

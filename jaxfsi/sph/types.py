@@ -19,6 +19,8 @@ class FluidPhysics(eqx.Module):
         capacity_multiplier: jax-md's head-room factor at allocation.
         cg_maxiter: CG iteration cap.
         viscous: whether the viscous term is traced (ν > 0 in the scene).
+        wall_rows: rows of the mirrored-pair arrays, one per near-wall particle (overflow sets
+            WALL_ROWS_OVERFLOW); unused without walls.
     """
 
     n_particles: int = eqx.field(static=True)
@@ -30,6 +32,7 @@ class FluidPhysics(eqx.Module):
     capacity_multiplier: float = eqx.field(static=True)
     cg_maxiter: int = eqx.field(static=True)
     viscous: bool = eqx.field(static=True)
+    wall_rows: int = eqx.field(static=True)
 
 
 class FluidModel(eqx.Module):
