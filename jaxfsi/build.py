@@ -143,12 +143,29 @@ def candidate_capacity(scene: Scene) -> int:
     return scene.numerics.candidate_capacity or CANDIDATE_SLOTS[scene.dim]
 
 
+#: Particles per aggregate and the most aggregates of the default two-level PPE preconditioner.
+COARSE_SIZE, COARSE_MAX = 16, 512
+
+
+def cg_coarse(scene: Scene, n: int) -> int:
+    """Aggregates of the two-level preconditioner (``Numerics.cg_coarse``) for n particles."""
+    if scene.numerics.cg_coarse is not None:
+        if scene.numerics.cg_coarse < 0:
+            raise ValueError(f"Numerics.cg_coarse = {scene.numerics.cg_coarse}: give the number "
+                             "of aggregates (≥ 1), 0 for Jacobi alone, or None for the default")
+        return min(scene.numerics.cg_coarse, n)
+    return min(-(-n // COARSE_SIZE), COARSE_MAX)
+
+
 def wall_rows(scene: Scene, x, topo, reach: float) -> int:
     """Rows for the mirrored pairs (``Numerics.wall_rows``): those asked for, else twice the
     particles within ``reach`` (m) of a wall at the start — flows spread along walls — and at
     least a quarter of all particles, at most all of them."""
     n = len(x)
     if scene.numerics.wall_rows is not None:
+        if scene.numerics.wall_rows < 1:
+            raise ValueError(f"Numerics.wall_rows = {scene.numerics.wall_rows}: give at least 1 "
+                             "row, or None for the default")
         return min(scene.numerics.wall_rows, n)
     dist, _ = topo.distances(x)
     return min(n, max(2 * int(np.sum(dist < reach)), n // 4, 1))
@@ -229,6 +246,7 @@ def build(scene: Scene):
             skin=skin,
             capacity_multiplier=scene.numerics.neighbour_capacity_multiplier,
             cg_maxiter=scene.numerics.cg_maxiter,
+            cg_coarse=cg_coarse(scene, len(x)),
             viscous=spec.viscosity > 0,
             wall_rows=0 if topo is None else wall_rows(scene, x, topo, reach),
         )

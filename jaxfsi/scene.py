@@ -111,10 +111,14 @@ class Numerics:
     ``cg_maxiter`` only caps a failing solve (CG stops at ``cg_tol``): Jacobi-CG needs about
     3·sqrt(N) iterations on N particles (measured 138 at 2.5k, 258 at 10k, 494 at 40k), so the
     default leaves room up to about 400k particles; a run that hits it stops with CG_NOT_CONVERGED.
+    ``cg_coarse`` is the number of particle aggregates of the two-level preconditioner
+    (:mod:`jaxfsi.sph.coarse`): ``None`` means one per 16 particles, at most 512 (its dense
+    Cholesky factorisation costs M³/3 per step); 0 means Jacobi alone.
     """
 
     cg_tol: float = 1.0e-8
     cg_maxiter: int = 2000
+    cg_coarse: int | None = None
     neighbour_skin: float = 0.3
     neighbour_capacity_multiplier: float = 1.3
     #: Wall features per particle; ``None`` means 4 in 2D and 8 in 3D. A run that needs more grows

@@ -1,4 +1,4 @@
-"""Matrix-free, Jacobi-preconditioned conjugate gradients for the PPE, in float64.
+"""Matrix-free preconditioned conjugate gradients for the PPE, in float64.
 
 A small capped CG (DESIGN.md §3.3): it reports its iteration count and final relative residual,
 which neither ``jax.scipy.sparse.linalg.cg`` nor a float32 solve give reliably (§9), and it sits
@@ -13,27 +13,26 @@ import jax.numpy as jnp
 from jax import lax
 
 
-def solve(matvec, b, *, x0, diag, tol, maxiter: int):
+def solve(matvec, b, *, x0, precondition, tol, maxiter: int):
     """Solve A x = b for symmetric positive-definite A given as ``matvec``.
 
     Args:
         matvec: x ↦ A x (float64 in, float64 out).
         b: right-hand side.
         x0: initial guess (warm start from the previous pressure).
-        diag: the diagonal of A, for the Jacobi preconditioner (all positive).
+        precondition: r ↦ M⁻¹ r, symmetric positive definite (Jacobi, or
+            :class:`jaxfsi.sph.coarse.TwoLevel`).
         tol: stop when ‖r‖ ≤ tol ‖b‖ (plus a tiny absolute floor, since Dirichlet rows make b
             partly zero and ‖b‖ may vanish).
         maxiter: iteration cap (static).
     Returns:
         x, iterations, relative residual ‖b − A x‖ / ‖b‖.
     """
-    inv_diag = 1.0 / diag
-
     def cg_loop(mv, rhs):
         b_norm = jnp.linalg.norm(rhs)
         threshold = tol * b_norm + 1e-30
         r0 = rhs - mv(x0)
-        z0 = inv_diag * r0
+        z0 = precondition(r0)
         init = (x0, r0, z0, jnp.vdot(r0, z0), jnp.int32(0))
 
         def cond(c):
@@ -46,7 +45,7 @@ def solve(matvec, b, *, x0, diag, tol, maxiter: int):
             alpha = rz / jnp.vdot(p, ap)
             x = x + alpha * p
             r = r - alpha * ap
-            z = inv_diag * r
+            z = precondition(r)
             rz_new = jnp.vdot(r, z)
             p = z + (rz_new / rz) * p
             return x, r, p, rz_new, k + 1

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from ..walls import ierp
-from . import cg
+from . import cg, coarse
 from .pairs import FluidPairs, WallPairs
 
 
@@ -113,28 +113,38 @@ def ppe_coefficients(fp: FluidPairs, wp: WallPairs | None):
     return coef + wp.to_particles(wall[:, :-1], coef.shape[0])  # the last slot is i's own ghost
 
 
-def solve_pressure(rhs, coef, j, deficit, padding, p_guess, *, tol, maxiter):
+def solve_pressure(rhs, coef, j, deficit, padding, p_guess, x, *, tol, maxiter, n_coarse: int):
     """Solve −∇²p = −rhs for every particle, in float64.
 
     The free surface enters through the kernel's missing support: where a particle lacks
     neighbours, the missing Laplacian weight ``deficit`` couples it to p = 0 outside — a Dirichlet
     condition at the true surface, about dx/2 beyond the outermost particles, instead of p = 0 on
     those particles themselves. The operator stays symmetric positive definite.
-    ``padding`` rows are p = 0.
+    ``padding`` rows are p = 0. CG is preconditioned by Jacobi plus a coarse correction on
+    ``n_coarse`` aggregates of the particles at ``x`` (:mod:`jaxfsi.sph.coarse`), or by Jacobi
+    alone where ``n_coarse`` is 0.
     """
-    coef64 = coef.astype(jnp.float64)
+    live = ~padding
+    coef64 = jnp.where(live[:, None], coef.astype(jnp.float64), 0.0)
+    deficit = jnp.where(live, deficit, 0.0)
     diag = jnp.where(padding, 1.0, jnp.sum(coef64, axis=1) + deficit)
     diag = jnp.where(diag > 0.0, diag, 1.0)
-    live = (~padding).astype(jnp.float64)
+
+    def jacobi(r):
+        return r / diag
+
+    precondition = jacobi
+    if n_coarse > 0:
+        precondition = coarse.two_level(coef64, j, deficit, diag, x, live, n_coarse)
 
     def matvec(q):
-        qi = q * live
+        qi = jnp.where(live, q, 0.0)
         a = jnp.sum(coef64 * (qi[:, None] - qi[j]), axis=1) + deficit * qi
         return jnp.where(padding, q, a)
 
     b = jnp.where(padding, 0.0, -rhs.astype(jnp.float64))
     x0 = jnp.where(padding, 0.0, p_guess.astype(jnp.float64))
-    return cg.solve(matvec, b, x0=x0, diag=diag, tol=tol, maxiter=maxiter)
+    return cg.solve(matvec, b, x0=x0, precondition=precondition, tol=tol, maxiter=maxiter)
 
 
 #: Gauss–Seidel sweeps of the guard over the candidate faces. In a wedge of angle θ, stopping the

@@ -88,7 +88,8 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
         present = present + wp.to_particles(jnp.sum(wp.lap[:, -1, :], axis=1), n)  # own ghosts
     deficit = jnp.maximum(fm.laplacian_full - present, 0.0).astype(jnp.float64)
     p64, iterations, residual = isph.solve_pressure(
-        rhs, coef, fp.j, deficit, ~fl.mask, fl.p, tol=fm.cg_tol, maxiter=fp_static.cg_maxiter
+        rhs, coef, fp.j, deficit, ~fl.mask, fl.p, fl.x, tol=fm.cg_tol,
+        maxiter=fp_static.cg_maxiter, n_coarse=fp_static.cg_coarse,
     )
     errors = errors | flag(residual > fm.cg_tol, ErrorBit.CG_NOT_CONVERGED)
     p = p64.astype(dtype)

@@ -18,6 +18,7 @@ class FluidPhysics(eqx.Module):
         skin: neighbour-list skin (m).
         capacity_multiplier: jax-md's head-room factor at allocation.
         cg_maxiter: CG iteration cap.
+        cg_coarse: aggregates of the two-level CG preconditioner (0: Jacobi only).
         viscous: whether the viscous term is traced (ν > 0 in the scene).
         wall_rows: rows of the mirrored-pair arrays, one per near-wall particle (overflow sets
             WALL_ROWS_OVERFLOW); unused without walls.
@@ -31,6 +32,7 @@ class FluidPhysics(eqx.Module):
     skin: float = eqx.field(static=True)
     capacity_multiplier: float = eqx.field(static=True)
     cg_maxiter: int = eqx.field(static=True)
+    cg_coarse: int = eqx.field(static=True)
     viscous: bool = eqx.field(static=True)
     wall_rows: int = eqx.field(static=True)
 
