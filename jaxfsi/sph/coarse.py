@@ -18,6 +18,21 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import scipy.linalg  # noqa: F401  (loads the OpenBLAS that jaxlib's CPU LAPACK calls)
+from threadpoolctl import ThreadpoolController
+
+
+def _single_threaded_lapack() -> None:
+    """Run scipy's bundled OpenBLAS, which jaxlib's CPU LAPACK (the coarse Cholesky) calls, on
+    one thread. Its workers busy-wait, and beside XLA's own threads they oversubscribe the cores:
+    a 313 × 313 factorisation measured 150–380 ms instead of 1 ms on two busy cores. The coarse
+    matrices are small enough for one thread. numpy's own OpenBLAS is left as it is."""
+    for lib in ThreadpoolController().lib_controllers:
+        if "scipy.libs" in lib.filepath or "scipy/.dylibs" in lib.filepath:
+            lib.set_num_threads(1)
+
+
+_single_threaded_lapack()
 
 #: Bits per axis of the Morton code (2D: 2 × 31, 3D: 3 × 21 bits of an int64 code).
 _BITS = {2: 31, 3: 21}
