@@ -46,16 +46,33 @@ def lattice(lo, hi, dx) -> np.ndarray:
     return np.stack([g.reshape(-1) for g in grid], axis=1)
 
 
+def _lattice_distances(dim: int, dx: float, support: float):
+    """Distances (m) from a particle to the sites of a complete lattice around it, out to
+    beyond the support (the particle itself included, at 0)."""
+    m = int(math.ceil(support / dx)) + 1
+    offsets = np.stack(np.meshgrid(*[np.arange(-m, m + 1)] * dim, indexing="ij"), -1).reshape(-1, dim)
+    return np.linalg.norm(offsets * dx, axis=1)
+
+
 def full_support_sums(dim: int, dx: float, support: float) -> tuple[float, float]:
     """Σ V W (the reference n₀ of eq. (6), ≈ 1) and Σ V 2|W'|/r (eq. (5)'s weights, m⁻²) over a
     complete lattice around a particle."""
-    m = int(math.ceil(support / dx)) + 1
-    offsets = np.stack(np.meshgrid(*[np.arange(-m, m + 1)] * dim, indexing="ij"), -1).reshape(-1, dim)
-    r = np.linalg.norm(offsets * dx, axis=1)
+    r = _lattice_distances(dim, dx, support)
     n0 = float(np.sum(dx**dim * np.asarray(kernel.w(r, support, dim))))
     others = r > 0
     lap = float(np.sum(dx**dim * -2.0 * np.asarray(kernel.dw_dr(r[others], support, dim)) / r[others]))
     return n0, lap
+
+
+#: Head-room of the PPE's slots over a lattice particle's neighbours inside the support.
+PPE_SLOT_MARGIN = 1.5
+
+
+def ppe_slots(dim: int, dx: float, support: float) -> int:
+    """Slots per row of the PPE operator: PPE_SLOT_MARGIN times the lattice neighbours inside the
+    support (20 in 2D at h = 2.4 dx, 72 in 3D at 2.6 dx), room for a compression of 1.5×."""
+    r = _lattice_distances(dim, dx, support)
+    return int(math.ceil(PPE_SLOT_MARGIN * np.sum((r > 0) & (r < support))))
 
 
 def expected_speed(spec: FluidSpec, gravity) -> float:
@@ -247,6 +264,7 @@ def build(scene: Scene):
             capacity_multiplier=scene.numerics.neighbour_capacity_multiplier,
             cg_maxiter=scene.numerics.cg_maxiter,
             cg_coarse=cg_coarse(scene, len(x)),
+            ppe_slots=ppe_slots(scene.dim, spec.dx, support),
             viscous=spec.viscosity > 0,
             wall_rows=0 if topo is None else wall_rows(scene, x, topo, reach),
         )

@@ -24,11 +24,13 @@ class ErrorBit(enum.IntFlag):
     FRACTURE_SLOTS_EXHAUSTED = 1 << 6
     CONTACT_OVERFLOW = 1 << 7
     WALL_ROWS_OVERFLOW = 1 << 8
+    PPE_SLOTS_OVERFLOW = 1 << 9
 
 
 #: Bits that a re-allocation and re-run of the chunk can cure.
 RECOVERABLE = (ErrorBit.NEIGHBOUR_OVERFLOW | ErrorBit.CANDIDATE_OVERFLOW
-               | ErrorBit.CONTACT_OVERFLOW | ErrorBit.WALL_ROWS_OVERFLOW)
+               | ErrorBit.CONTACT_OVERFLOW | ErrorBit.WALL_ROWS_OVERFLOW
+               | ErrorBit.PPE_SLOTS_OVERFLOW)
 
 _STAGE_OF = {
     ErrorBit.NEIGHBOUR_OVERFLOW: "neighbour update (fluid-fluid list)",
@@ -40,6 +42,7 @@ _STAGE_OF = {
     ErrorBit.FRACTURE_SLOTS_EXHAUSTED: "fracture (no spare node slots)",
     ErrorBit.CONTACT_OVERFLOW: "contact candidate list",
     ErrorBit.WALL_ROWS_OVERFLOW: "neighbour update (more near-wall particles than wall-pair rows)",
+    ErrorBit.PPE_SLOTS_OVERFLOW: "PPE assembly (more neighbours in a particle's support than slots)",
 }
 
 

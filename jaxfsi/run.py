@@ -70,15 +70,23 @@ def _with_more_wall_rows(physics):
     return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, wall_rows=rows))
 
 
+def _with_more_ppe_slots(physics):
+    """The same physics with half as many more PPE slots per row (a static shape)."""
+    fluid = physics.fluid
+    slots = fluid.ppe_slots + max(fluid.ppe_slots // 2, 1)
+    return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, ppe_slots=slots))
+
+
 def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations):
     """One chunk; on neighbour/candidate overflow re-allocate from the chunk's start and re-run.
     Returns the new state, the run time, the re-allocations and the physics (more candidate slots
-    or near-wall rows after their overflow)."""
+    near-wall rows or PPE slots after their overflow)."""
     reallocations = 0
     while True:
         key = (state.nbrs.idx.shape if state.nbrs is not None else None,
                None if physics.walls is None else physics.walls.candidate_capacity,
-               None if physics.fluid is None else physics.fluid.wall_rows)
+               None if physics.fluid is None else (physics.fluid.wall_rows,
+                                                   physics.fluid.ppe_slots))
         if key not in compiled:
             t0 = time.perf_counter()
             compiled[key] = _chunk.lower(physics, model, state, n_steps).compile()
@@ -100,6 +108,8 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations):
             physics = _with_more_candidates(physics)
         if fresh & ErrorBit.WALL_ROWS_OVERFLOW:
             physics = _with_more_wall_rows(physics)
+        if fresh & ErrorBit.PPE_SLOTS_OVERFLOW:
+            physics = _with_more_ppe_slots(physics)
         if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
             state = _with_new_neighbours(physics, state, reallocations)
 

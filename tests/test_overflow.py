@@ -72,3 +72,23 @@ def test_wall_rows_overflow_grows_the_rows_and_recovers():
     assert np.abs(np.asarray(recovered.fluid.p) - np.asarray(reference.fluid.p)).max() < 1e-8 * p_scale
     np.testing.assert_allclose(np.asarray(recovered.walls.force), np.asarray(reference.walls.force),
                                rtol=1e-9, atol=1e-9 * np.abs(np.asarray(reference.walls.force)).max())
+
+
+def test_ppe_slot_overflow_grows_the_slots_and_recovers():
+    """Too few PPE slots per row (4 where a lattice particle has 20 neighbours in its support)
+    are flagged, grown and the chunk re-run; the result matches the default slots'. Dropping a
+    weight silently would change the operator, so the flag is what keeps the packing exact."""
+    import dataclasses
+
+    scene = jf.scenes.hydrostatic(depth=0.1, width=0.1, dx=0.01)
+    physics, model, state = jf.build(scene)
+    assert physics.fluid.ppe_slots == 30
+    few = eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(physics.fluid, ppe_slots=4))
+    assert int(simulate(few, model, state, 1).errors) & ErrorBit.PPE_SLOTS_OVERFLOW
+
+    recovered, _, reallocations, grown = _run_chunk(few, model, state, 20, {}, 10)
+    reference, _, none, _ = _run_chunk(physics, model, state, 20, {}, 5)
+    assert reallocations >= 1 and none == 0 and grown.fluid.ppe_slots >= 20
+    assert int(recovered.errors) == 0
+    scale = np.abs(np.asarray(reference.fluid.x)).max()
+    assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale

@@ -87,8 +87,11 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     if wp is not None:
         present = present + wp.to_particles(jnp.sum(wp.lap[:, -1, :], axis=1), n)  # own ghosts
     deficit = jnp.maximum(fm.laplacian_full - present, 0.0).astype(jnp.float64)
+    coef, partner, too_many = isph.compact_slots(coef, fp.j, min(fp_static.ppe_slots,
+                                                                 coef.shape[1]))
+    errors = errors | flag(too_many, ErrorBit.PPE_SLOTS_OVERFLOW)
     p64, iterations, residual = isph.solve_pressure(
-        rhs, coef, fp.j, deficit, ~fl.mask, fl.p, fl.x, tol=fm.cg_tol,
+        rhs, coef, partner, deficit, ~fl.mask, fl.p, fl.x, tol=fm.cg_tol,
         maxiter=fp_static.cg_maxiter, n_coarse=fp_static.cg_coarse,
     )
     errors = errors | flag(residual > fm.cg_tol, ErrorBit.CG_NOT_CONVERGED)

@@ -19,6 +19,8 @@ class FluidPhysics(eqx.Module):
         capacity_multiplier: jax-md's head-room factor at allocation.
         cg_maxiter: CG iteration cap.
         cg_coarse: aggregates of the two-level CG preconditioner (0: Jacobi only).
+        ppe_slots: slots per row of the PPE operator, the neighbours inside the support (overflow
+            sets PPE_SLOTS_OVERFLOW).
         viscous: whether the viscous term is traced (ν > 0 in the scene).
         wall_rows: rows of the mirrored-pair arrays, one per near-wall particle (overflow sets
             WALL_ROWS_OVERFLOW); unused without walls.
@@ -33,6 +35,7 @@ class FluidPhysics(eqx.Module):
     capacity_multiplier: float = eqx.field(static=True)
     cg_maxiter: int = eqx.field(static=True)
     cg_coarse: int = eqx.field(static=True)
+    ppe_slots: int = eqx.field(static=True)
     viscous: bool = eqx.field(static=True)
     wall_rows: int = eqx.field(static=True)
 
