@@ -102,8 +102,10 @@ def test_piston_bore_hits_the_far_wall(dtype):
     # Pressure scale: ρu² with u = the scene's expected peak speed 2(U_p + 2 sqrt(gh)), its CFL
     # speed. The single-particle peak at the impact is 3.1 ρu² (float64); 10 ρu² bounds such
     # spikes, and a blow-up exceeds it by orders. Energy: an excess of 0.15 % of the piston's work
-    # arises during its start (t < 0.06 s) and then stays constant; 0.5 % bounds it. Its cause is
-    # not yet known (a known gap: the force on the accelerating piston depends on dt).
+    # arises during its start (t < 0.06 s) and then stays constant; 0.5 % bounds it. Its cause (a
+    # known gap): the second row trails the accelerating piston, and its ghosts' head, whose
+    # approach part is ∝ 1/dt (pairs.wall_pairs), pushes the first row ahead of the piston; the
+    # pressure then works on the gap opening there, more so at a smaller dt.
     impact = RHO * scene.fluid.expected_speed**2
     piston_x = float(np.asarray(result.state.walls.vertices)[-1, 0])
     _assert_hard(result, 600, ((piston_x, 0.0), (BORE["length"], 0.0)), 0.005 * work,
