@@ -13,6 +13,7 @@ from typing import Any
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -21,7 +22,7 @@ from .errors import RECOVERABLE, ErrorBit, describe
 from .io.hdf5 import Writer
 from .probes import evaluate
 from .scene import Scene
-from .simulate import simulate
+from .simulate import simulate_first
 
 
 class SimulationError(RuntimeError):
@@ -45,7 +46,7 @@ class Result:
     out: Path | None = None
 
 
-_chunk = eqx.filter_jit(simulate)
+_chunk = eqx.filter_jit(simulate_first)
 _probe = eqx.filter_jit(evaluate)
 
 
@@ -77,7 +78,7 @@ def _with_more_ppe_slots(physics):
     return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, ppe_slots=slots))
 
 
-def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations):
+def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_active=None):
     """One chunk; on neighbour/candidate overflow re-allocate from the chunk's start and re-run.
     Returns the new state, the run time, the re-allocations and the physics (more candidate slots
     near-wall rows or PPE slots after their overflow)."""
@@ -89,11 +90,14 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations):
                                                    physics.fluid.ppe_slots))
         if key not in compiled:
             t0 = time.perf_counter()
-            compiled[key] = _chunk.lower(physics, model, state, n_steps).compile()
+            compiled[key] = _chunk.lower(physics, model, state, n_steps,
+                                         jnp.int32(n_steps)).compile()
             compiled.setdefault("compile_s", 0.0)
             compiled["compile_s"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        new = jax.block_until_ready(compiled[key](physics, model, state, n_steps))
+        active = n_steps if n_active is None else n_active
+        new = jax.block_until_ready(compiled[key](physics, model, state, n_steps,
+                                                  jnp.int32(active)))
         elapsed = time.perf_counter() - t0
         fresh = ErrorBit(int(new.errors) & ~int(state.errors))
         if not (fresh & RECOVERABLE) or state.nbrs is None:
@@ -152,7 +156,8 @@ def run(scene: Scene, *, t_end: float | None = None, save_dt: float | None = Non
     Args:
         scene: what to simulate (e.g. ``jaxfsi.scenes.dam_break()``).
         t_end: end time; default ``scene.t_end``.
-        save_dt: interval between saved frames; default t_end / 50. Rounded to whole steps.
+        save_dt: interval between saved frames; default t_end / 50. Rounded to whole steps; the
+            last frame is shorter where needed, so that the run ends on the step nearest t_end.
         out: directory for ``output.h5``, ``output.xdmf`` and ``summary.json``; None writes nothing.
         progress: show a progress bar.
         max_reallocations: neighbour re-allocations allowed per chunk before giving up.
@@ -166,8 +171,9 @@ def run(scene: Scene, *, t_end: float | None = None, save_dt: float | None = Non
     save_dt = t_end / 50 if save_dt is None else save_dt
     if not (t_end > 0 and save_dt > 0):
         raise ValueError("run: t_end and save_dt must be positive (s)")
-    steps_per_chunk = max(1, int(round(save_dt / scene.dt)))
-    n_chunks = max(1, math.ceil(t_end / (scene.dt * steps_per_chunk) - 1e-9))
+    n_total = max(1, int(round(t_end / scene.dt)))
+    steps_per_chunk = min(n_total, max(1, int(round(save_dt / scene.dt))))
+    n_chunks = math.ceil(n_total / steps_per_chunk)
 
     writer = None if out is None else Writer(out, {"scene": scene.name, "dim": scene.dim,
                                                    "params": json.dumps(scene.params, default=str)})
@@ -178,10 +184,10 @@ def run(scene: Scene, *, t_end: float | None = None, save_dt: float | None = Non
         if writer:
             writer.write(state, rows[0])
         bar = tqdm(total=n_chunks, desc=scene.name, disable=not progress, unit="frame")
-        for _ in range(n_chunks):
+        for chunk in range(n_chunks):
+            active = min(steps_per_chunk, n_total - chunk * steps_per_chunk)
             state, elapsed, realloc, physics = _run_chunk(physics, model, state, steps_per_chunk,
-                                                          compiled,
-                                                 max_reallocations)
+                                                          compiled, max_reallocations, active)
             timings.append(elapsed)
             reallocations += realloc
             row = dict((k, float(v)) for k, v in _probe(scene.probes, physics, model, state).items())

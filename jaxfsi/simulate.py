@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 
 from .step import step
 
@@ -21,6 +22,18 @@ def simulate(physics, model, state, n_steps: int):
         return step(physics, model, s), None
 
     final, _ = jax.lax.scan(body, state, None, length=n_steps)
+    return final
+
+
+def simulate_first(physics, model, state, n_steps: int, n_active):
+    """``simulate`` over the first ``n_active`` (traced) of ``n_steps`` (static) steps; the rest
+    leave the state as it is. A run's last, shorter chunk thus reuses the compiled chunk instead
+    of compiling another, and the run ends on the step nearest its end time."""
+
+    def body(s, k):
+        return jax.lax.cond(k < n_active, lambda s: step(physics, model, s), lambda s: s, s), None
+
+    final, _ = jax.lax.scan(body, state, jnp.arange(n_steps))
     return final
 
 
