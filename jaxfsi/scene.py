@@ -108,9 +108,9 @@ class WallSpec:
 class Numerics:
     """Solver controls. Iteration caps and capacities are static (they set array shapes).
 
-    ``cg_maxiter`` only caps a failing solve (CG stops at ``cg_tol``): Jacobi-CG needs about
-    3·sqrt(N) iterations on N particles (measured 138 at 2.5k, 258 at 10k, 494 at 40k), so the
-    default leaves room up to about 400k particles; a run that hits it stops with CG_NOT_CONVERGED.
+    ``cg_maxiter`` only caps a failing solve (CG stops at ``cg_tol``): the default two-level
+    preconditioner takes 56 / 69 / 116 iterations at 2.5k / 10k / 40k particles (Jacobi alone
+    138 / 258 / 494, about 3·sqrt(N)); a run that hits the cap stops with CG_NOT_CONVERGED.
     ``cg_coarse`` is the number of particle aggregates of the two-level preconditioner
     (:mod:`jaxfsi.sph.coarse`): ``None`` means one per 16 particles, at most 512 (its dense
     Cholesky factorisation costs M³/3 per step); 0 means Jacobi alone.
