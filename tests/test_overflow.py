@@ -12,6 +12,17 @@ from jaxfsi.run import _run_chunk
 from jaxfsi.simulate import simulate
 
 
+def _assert_same_run(recovered, reference, *, pressure=True):
+    """A re-run chunk matches the reference: no error left, positions to 1e-10 of their scale
+    and pressures to 1e-8 (a new capacity reorders sums, so not bit-equal)."""
+    assert int(recovered.errors) == 0
+    scale = np.abs(np.asarray(reference.fluid.x)).max()
+    assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale
+    if pressure:
+        p_scale = np.abs(np.asarray(reference.fluid.p)).max()
+        assert np.abs(np.asarray(recovered.fluid.p) - np.asarray(reference.fluid.p)).max() < 1e-8 * p_scale
+
+
 def test_overflow_is_detected_and_recovered():
     scene = jf.scenes.hydrostatic(depth=0.1, width=0.1, dx=0.01)
     physics, model, state = jf.build(scene)
@@ -27,11 +38,7 @@ def test_overflow_is_detected_and_recovered():
     recovered, _, reallocations, _ = _run_chunk(physics, model, small, 20, {}, 5)
     reference, _, none, _ = _run_chunk(physics, model, state, 20, {}, 5)
     assert reallocations >= 1 and none == 0
-    assert int(recovered.errors) == 0
-    scale = np.abs(np.asarray(reference.fluid.x)).max()
-    assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale
-    p_scale = np.abs(np.asarray(reference.fluid.p)).max()
-    assert np.abs(np.asarray(recovered.fluid.p) - np.asarray(reference.fluid.p)).max() < 1e-8 * p_scale
+    _assert_same_run(recovered, reference)
 
 
 def test_candidate_overflow_grows_the_slots_and_recovers():
@@ -44,9 +51,7 @@ def test_candidate_overflow_grows_the_slots_and_recovers():
     recovered, _, reallocations, grown = _run_chunk(physics_few, model, state, 20, {}, 5)
     reference, _, _, _ = _run_chunk(physics, model, state, 20, {}, 5)
     assert reallocations >= 1 and grown.walls.candidate_capacity > 1
-    assert int(recovered.errors) == 0
-    scale = np.abs(np.asarray(reference.fluid.x)).max()
-    assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale
+    _assert_same_run(recovered, reference, pressure=False)
 
 
 def test_wall_rows_overflow_grows_the_rows_and_recovers():
@@ -65,11 +70,7 @@ def test_wall_rows_overflow_grows_the_rows_and_recovers():
     recovered, _, reallocations, grown = _run_chunk(physics_few, model, state, 20, {}, 10)
     reference, _, _, _ = _run_chunk(physics_all, model, state, 20, {}, 5)
     assert reallocations >= 1 and grown.fluid.wall_rows > 10
-    assert int(recovered.errors) == 0
-    scale = np.abs(np.asarray(reference.fluid.x)).max()
-    assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale
-    p_scale = np.abs(np.asarray(reference.fluid.p)).max()
-    assert np.abs(np.asarray(recovered.fluid.p) - np.asarray(reference.fluid.p)).max() < 1e-8 * p_scale
+    _assert_same_run(recovered, reference)
     np.testing.assert_allclose(np.asarray(recovered.walls.force), np.asarray(reference.walls.force),
                                rtol=1e-9, atol=1e-9 * np.abs(np.asarray(reference.walls.force)).max())
 
@@ -89,6 +90,4 @@ def test_ppe_slot_overflow_grows_the_slots_and_recovers():
     recovered, _, reallocations, grown = _run_chunk(few, model, state, 20, {}, 10)
     reference, _, none, _ = _run_chunk(physics, model, state, 20, {}, 5)
     assert reallocations >= 1 and none == 0 and grown.fluid.ppe_slots >= 20
-    assert int(recovered.errors) == 0
-    scale = np.abs(np.asarray(reference.fluid.x)).max()
-    assert np.abs(np.asarray(recovered.fluid.x) - np.asarray(reference.fluid.x)).max() < 1e-10 * scale
+    _assert_same_run(recovered, reference, pressure=False)
