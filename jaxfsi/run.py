@@ -157,7 +157,8 @@ def run(scene: Scene, *, t_end: float | None = None, save_dt: float | None = Non
         scene: what to simulate (e.g. ``jaxfsi.scenes.dam_break()``).
         t_end: end time; default ``scene.t_end``.
         save_dt: interval between saved frames; default t_end / 50. Rounded to whole steps; the
-            last frame is shorter where needed, so that the run ends on the step nearest t_end.
+            last frame is shorter where needed, so that the run ends on the first step at or past
+            t_end (less than one step past it).
         out: directory for ``output.h5``, ``output.xdmf`` and ``summary.json``; None writes nothing.
         progress: show a progress bar.
         max_reallocations: neighbour re-allocations allowed per chunk before giving up.
@@ -171,7 +172,7 @@ def run(scene: Scene, *, t_end: float | None = None, save_dt: float | None = Non
     save_dt = t_end / 50 if save_dt is None else save_dt
     if not (t_end > 0 and save_dt > 0):
         raise ValueError("run: t_end and save_dt must be positive (s)")
-    n_total = max(1, int(round(t_end / scene.dt)))
+    n_total = max(1, math.ceil(t_end / scene.dt - 1e-9))
     steps_per_chunk = min(n_total, max(1, int(round(save_dt / scene.dt))))
     n_chunks = math.ceil(n_total / steps_per_chunk)
 

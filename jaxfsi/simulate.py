@@ -28,7 +28,7 @@ def simulate(physics, model, state, n_steps: int):
 def simulate_first(physics, model, state, n_steps: int, n_active):
     """``simulate`` over the first ``n_active`` (traced) of ``n_steps`` (static) steps; the rest
     leave the state as it is. A run's last, shorter chunk thus reuses the compiled chunk instead
-    of compiling another, and the run ends on the step nearest its end time."""
+    of compiling another, and the run ends on the first step at or past its end time."""
 
     def body(s, k):
         return jax.lax.cond(k < n_active, lambda s: step(physics, model, s), lambda s: s, s), None

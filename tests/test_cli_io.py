@@ -37,14 +37,15 @@ def test_unknown_parameter_is_a_clear_error(capsys):
     assert "no parameter 'depht'" in capsys.readouterr().err
 
 
-def test_run_ends_on_the_step_nearest_t_end():
-    """23 steps in frames of 10: the last frame is 3 steps long, not a whole frame past t_end."""
+def test_run_ends_on_the_first_step_past_t_end():
+    """t_end = 23.2 steps in frames of 10: the run takes 24 steps, its last frame 4 long, not a
+    whole frame past t_end."""
     import numpy as np
 
     import jaxfsi as jf
 
     scene = jf.scenes.hydrostatic(dx=0.02, depth=0.1, width=0.1)
     result = jf.run(scene, t_end=23.2 * scene.dt, save_dt=10 * scene.dt, progress=False)
-    assert result.summary["steps"] == 23
-    np.testing.assert_allclose(result.series["t"], np.array([0, 10, 20, 23]) * scene.dt, rtol=1e-12)
+    assert result.summary["steps"] == 24
+    np.testing.assert_allclose(result.series["t"], np.array([0, 10, 20, 24]) * scene.dt, rtol=1e-12)
     assert result.summary["errors"] == "no errors"
