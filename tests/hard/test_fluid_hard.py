@@ -148,9 +148,9 @@ def test_jet_over_a_convex_corner_into_a_wedge(dtype):
 
 def test_piston_bore_3d_starts_cleanly():
     """The same bore in a 3D channel 0.1 m across (750 particles), through the piston's start
-    (0.1 s, 140 steps): the 3D scene with a moving mesh. Its full run into the far wall (0.75 s,
-    1035 steps) takes 5 min here and is reported, not tested: no error, energy excess 0.4 % of the
-    piston's work, peak speed 8.7 m/s at the impact. Energy: the excess arises during the start, as
+    (0.1 s, 140 steps): the 3D scene with a moving mesh. Its full run into the far wall (0.7 s,
+    969 steps) takes 219 s here and is reported, not tested: no error, energy excess 0.41 % of the
+    piston's work (0.19 of 45.6 J). Energy: the excess arises during the start, as
     in 2D, here 1.3 % of the work done by 0.1 s; 2 % bounds it (the same known gap)."""
     scene = jf.scenes.piston_bore(dim=3, breadth=0.1, **{**BORE, "dx": 0.02, "t_end": 0.1})
     scene = scene.replace(probes=scene.probes + (PeakPressure(name="peak_pressure"),))
