@@ -64,22 +64,17 @@ def _with_more_candidates(physics):
     return eqx.tree_at(lambda p: p.walls, physics, walls)
 
 
-def _with_more_wall_rows(physics):
-    """The same physics with half as many more near-wall rows (a static shape), at most N."""
+def _with_more_fluid_room(physics, capacity: str):
+    """The same physics with half as much again of the static fluid ``capacity`` (``wall_rows`` or
+    ``ppe_slots``), at most the particle count (neither can use more)."""
     fluid = physics.fluid
-    rows = min(fluid.n_particles, fluid.wall_rows + max(fluid.wall_rows // 2, 1))
-    return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, wall_rows=rows))
-
-
-def _with_more_ppe_slots(physics):
-    """The same physics with half as many more PPE slots per row (a static shape)."""
-    fluid = physics.fluid
-    slots = fluid.ppe_slots + max(fluid.ppe_slots // 2, 1)
-    return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, ppe_slots=slots))
+    now = getattr(fluid, capacity)
+    grown = min(fluid.n_particles, now + max(now // 2, 1))
+    return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, **{capacity: grown}))
 
 
 def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_active=None):
-    """One chunk; on neighbour/candidate overflow re-allocate from the chunk's start and re-run.
+    """One chunk; on a recoverable overflow re-allocate from the chunk's start and re-run.
     Returns the new state, the run time, the re-allocations and the physics (more candidate slots
     near-wall rows or PPE slots after their overflow)."""
     reallocations = 0
@@ -111,9 +106,9 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
         if fresh & ErrorBit.CANDIDATE_OVERFLOW:
             physics = _with_more_candidates(physics)
         if fresh & ErrorBit.WALL_ROWS_OVERFLOW:
-            physics = _with_more_wall_rows(physics)
+            physics = _with_more_fluid_room(physics, "wall_rows")
         if fresh & ErrorBit.PPE_SLOTS_OVERFLOW:
-            physics = _with_more_ppe_slots(physics)
+            physics = _with_more_fluid_room(physics, "ppe_slots")
         if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
             state = _with_new_neighbours(physics, state, reallocations)
 

@@ -2,9 +2,9 @@
 
 The bore of ``tests/hard`` at a coarse spacing, through the piston's ramp (0 … 0.1 s, to 3 m/s).
 Runs that end at different times cannot be compared: the piston then delivers about 5 kW/m, so
-0.1 ms more run adds 0.5 J/m, and ``jaxfsi.run`` rounds its end up to whole saved frames (at
-``save_dt = 0.1`` it runs 0.1001 s at the scene's dt but 0.1998 s at dt/2). Here both time steps
-divide the same end time exactly.
+0.1 ms more run adds 0.5 J/m (``jaxfsi.run`` used to round its end up to whole saved frames: at
+``save_dt = 0.1`` it ran 0.1001 s at the scene's dt but 0.1998 s at dt/2; it now stops less than
+one step past ``t_end``). Here both time steps divide the same end time exactly.
 """
 
 import equinox as eqx
