@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax.numpy as jnp
@@ -188,6 +189,24 @@ def wall_rows(scene: Scene, x, topo, reach: float) -> int:
     return min(n, max(2 * int(np.sum(dist < reach)), n // 4, 1))
 
 
+def wall_links(scene: Scene, physics, state) -> int:
+    """Rows for the mirrored pairs (``Numerics.wall_links``): those asked for, else twice the
+    (particle, candidate feature) links of the initial state, at least one per near-wall row, at
+    most a link for every candidate slot of every particle."""
+    fluid, walls = physics.fluid, physics.walls
+    most = fluid.n_particles * walls.candidate_capacity
+    if scene.numerics.wall_links is not None:
+        if scene.numerics.wall_links < 1:
+            raise ValueError(f"Numerics.wall_links = {scene.numerics.wall_links}: give at least 1 "
+                             "link, or None for the default")
+        return min(scene.numerics.wall_links, most)
+    n = fluid.n_particles
+    cand, _ = neighbours.candidates(state.nbrs.idx[:n], n, state.walls.anchor_features,
+                                    walls.n_features, walls.candidate_capacity)
+    links = int(jnp.sum((cand < walls.n_features) & state.fluid.mask[:, None]))
+    return min(most, max(2 * links, fluid.wall_rows))
+
+
 def _build_walls(scene: Scene, dtype, anchor_spacing, support):
     capacity, slip = candidate_capacity(scene), scene.walls.slip
     if scene.dim == 3:
@@ -267,6 +286,7 @@ def build(scene: Scene):
             ppe_slots=ppe_slots(scene.dim, spec.dx, support),
             viscous=spec.viscosity > 0,
             wall_rows=0 if topo is None else wall_rows(scene, x, topo, reach),
+            wall_links=0,
         )
         n0, laplacian_full = full_support_sums(scene.dim, spec.dx, support)
         fmodel = FluidModel(
@@ -298,6 +318,9 @@ def build(scene: Scene):
             t=state.t, step=state.step, errors=state.errors, walls=state.walls, fluid=fstate,
             nbrs=nbrs, energy=energy.initial(physics, model, fstate),
         )
+        if topo is not None:
+            fphys = dataclasses.replace(fphys, wall_links=wall_links(scene, physics, state))
+            physics = Physics(dim=scene.dim, dtype=scene.dtype, fluid=fphys, walls=physics.walls)
 
     if scene.frame is not None:
         from .frame import build_frame

@@ -25,12 +25,13 @@ class ErrorBit(enum.IntFlag):
     CONTACT_OVERFLOW = 1 << 7
     WALL_ROWS_OVERFLOW = 1 << 8
     PPE_SLOTS_OVERFLOW = 1 << 9
+    WALL_LINKS_OVERFLOW = 1 << 10
 
 
 #: Bits that a re-allocation and re-run of the chunk can cure.
 RECOVERABLE = (ErrorBit.NEIGHBOUR_OVERFLOW | ErrorBit.CANDIDATE_OVERFLOW
                | ErrorBit.CONTACT_OVERFLOW | ErrorBit.WALL_ROWS_OVERFLOW
-               | ErrorBit.PPE_SLOTS_OVERFLOW)
+               | ErrorBit.PPE_SLOTS_OVERFLOW | ErrorBit.WALL_LINKS_OVERFLOW)
 
 _STAGE_OF = {
     ErrorBit.NEIGHBOUR_OVERFLOW: "neighbour update (fluid-fluid list)",
@@ -43,6 +44,7 @@ _STAGE_OF = {
     ErrorBit.CONTACT_OVERFLOW: "contact candidate list",
     ErrorBit.WALL_ROWS_OVERFLOW: "neighbour update (more near-wall particles than wall-pair rows)",
     ErrorBit.PPE_SLOTS_OVERFLOW: "PPE assembly (more neighbours in a particle's support than slots)",
+    ErrorBit.WALL_LINKS_OVERFLOW: "neighbour update (more particle-feature links than wall-pair rows)",
 }
 
 

@@ -65,11 +65,15 @@ def _with_more_candidates(physics):
 
 
 def _with_more_fluid_room(physics, capacity: str):
-    """The same physics with half as much again of the static fluid ``capacity`` (``wall_rows`` or
-    ``ppe_slots``), at most the particle count (neither can use more)."""
+    """The same physics with half as much again of the static fluid ``capacity`` (``wall_rows``,
+    ``wall_links`` or ``ppe_slots``), at most what it can use (a row or a slot per particle, a
+    link per candidate slot)."""
     fluid = physics.fluid
     now = getattr(fluid, capacity)
-    grown = min(fluid.n_particles, now + max(now // 2, 1))
+    most = fluid.n_particles
+    if capacity == "wall_links":
+        most *= physics.walls.candidate_capacity
+    grown = min(most, now + max(now // 2, 1))
     return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, **{capacity: grown}))
 
 
@@ -82,6 +86,7 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
         key = (state.nbrs.idx.shape if state.nbrs is not None else None,
                None if physics.walls is None else physics.walls.candidate_capacity,
                None if physics.fluid is None else (physics.fluid.wall_rows,
+                                                   physics.fluid.wall_links,
                                                    physics.fluid.ppe_slots))
         if key not in compiled:
             t0 = time.perf_counter()
@@ -107,6 +112,8 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
             physics = _with_more_candidates(physics)
         if fresh & ErrorBit.WALL_ROWS_OVERFLOW:
             physics = _with_more_fluid_room(physics, "wall_rows")
+        if fresh & ErrorBit.WALL_LINKS_OVERFLOW:
+            physics = _with_more_fluid_room(physics, "wall_links")
         if fresh & ErrorBit.PPE_SLOTS_OVERFLOW:
             physics = _with_more_fluid_room(physics, "ppe_slots")
         if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:

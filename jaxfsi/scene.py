@@ -124,10 +124,14 @@ class Numerics:
     #: Wall features per particle; ``None`` means 4 in 2D and 8 in 3D. A run that needs more grows
     #: them (and recompiles), so this only trades compile time against time per step.
     candidate_capacity: int | None = None
-    #: Rows of the mirrored-pair arrays, one per particle near a wall; ``None`` means twice the
-    #: particles near a wall at the start, at least a quarter of all (``build.wall_rows``). A run
-    #: that needs more grows them by half (and recompiles).
+    #: Near-wall rows, one per particle near a wall (they get wall candidates and the guard);
+    #: ``None`` means twice the particles near a wall at the start, at least a quarter of all
+    #: (``build.wall_rows``). A run that needs more grows them by half (and recompiles).
     wall_rows: int | None = None
+    #: Rows of the mirrored-pair arrays, one per (near-wall particle, candidate feature) link;
+    #: ``None`` means twice the links at the start, at least ``wall_rows`` (``build.wall_links``).
+    #: A run that needs more grows them by half (and recompiles).
+    wall_links: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,7 +9,7 @@ import pytest
 
 import jaxfsi as jf
 from jaxfsi.sph import coarse, isph, neighbours, stage
-from jaxfsi.sph.pairs import fluid_pairs, near_wall_rows, wall_pairs
+from jaxfsi.sph.pairs import fluid_pairs, near_wall_rows, wall_links, wall_pairs
 from jaxfsi.walls import ierp
 
 
@@ -24,10 +24,13 @@ def _operator():
     idx = nbrs.idx[:n]
     fp, _ = fluid_pairs(x, state.fluid.mask, idx, physics.fluid.support, model.fluid.volume)
     feats = ierp.features(physics.walls, state.walls)
-    cand, _ = neighbours.candidates(idx, n, state.walls.anchor_features, physics.walls.n_features, 8)
-    rows, too_many = near_wall_rows(cand, state.fluid.mask, physics.walls.n_features, n)
-    assert not too_many
-    wp, _ = wall_pairs(x, state.fluid.v, state.fluid.mask, fp, feats, cand, rows,
+    n_feat = physics.walls.n_features
+    rows, too_many_rows = near_wall_rows(idx, n, state.walls.anchor_features.shape[0],
+                                         state.fluid.mask, n)
+    cand, _ = neighbours.candidates(idx[rows], n, state.walls.anchor_features, n_feat, 8)
+    links, too_many_links = wall_links(rows, cand, n, n_feat, 8 * n)
+    assert not (too_many_rows or too_many_links)
+    wp, _ = wall_pairs(x, state.fluid.v, state.fluid.mask, fp, feats, links,
                        physics.fluid.support, model.fluid.volume, model.gravity, model.dt)
     coef = isph.ppe_coefficients(fp, wp)
     return coef, fp.j, n, x

@@ -49,18 +49,18 @@ def ghost_velocity(v_j, v_wall, normal, slip: bool):
 
 
 def _wall_ghosts(u, wp: WallPairs, slip: bool):
-    return ghost_velocity(u[wp.j][:, :, None, :], wp.v_wall, wp.normal, slip)
+    return ghost_velocity(u[wp.j], wp.v_wall, wp.normal, slip)
 
 
 def laplacian_vector(u, fp: FluidPairs, wp: WallPairs | None, slip: bool):
     """⟨∇²u⟩ᵢ (eq. 5) with the wall terms derived the same way (the paper's (11) repeats (10)).
-    Returns the total and the per-(slot, feature) wall contributions."""
+    Returns the total and the per-(link, slot) wall contributions."""
     total = jnp.sum(fp.lap[..., None] * (u[fp.j] - u[:, None, :]), axis=1)
     if wp is None:
         return total, None
-    i, _ = wp.row_particles(u.shape[0])
-    per_triple = wp.lap[..., None] * (_wall_ghosts(u, wp, slip) - u[i][:, None, None, :])
-    return total + wp.to_particles(jnp.sum(per_triple, axis=(1, 2)), u.shape[0]), per_triple
+    i, _ = wp.particles(u.shape[0])
+    per_triple = wp.lap[..., None] * (_wall_ghosts(u, wp, slip) - u[i][:, None, :])
+    return total + wp.to_particles(jnp.sum(per_triple, axis=1), u.shape[0]), per_triple
 
 
 def divergence(u, fp: FluidPairs, wp: WallPairs | None):
@@ -75,10 +75,9 @@ def divergence(u, fp: FluidPairs, wp: WallPairs | None):
     total = jnp.sum(fp.gw * (u[fp.j] - u[:, None, :]), axis=(1, 2))
     if wp is None:
         return total
-    i, _ = wp.row_particles(u.shape[0])
-    ghosts = u[wp.j][:, :, None, :]
-    per_row = jnp.sum(wp.gw * (ghosts - u[i][:, None, None, :]), axis=(1, 2, 3))
-    return total + wp.to_particles(per_row, u.shape[0])
+    i, _ = wp.particles(u.shape[0])
+    per_link = jnp.sum(wp.gw * (u[wp.j] - u[i][:, None, :]), axis=(1, 2))
+    return total + wp.to_particles(per_link, u.shape[0])
 
 
 def neumann_source(wp: WallPairs, density, n: int):
@@ -86,21 +85,21 @@ def neumann_source(wp: WallPairs, density, n: int):
     ghosts' pressure head adds to the mirrored pairs, which carry p_j + ρ₀·head. It is known
     before the solve, so it moves to the right-hand side, and the PPE and the projection see the
     same ghost pressure."""
-    return wp.to_particles(density * jnp.sum(wp.lap * wp.head, axis=(1, 2)), n)
+    return wp.to_particles(density * jnp.sum(wp.lap * wp.head, axis=1), n)
 
 
 def pressure_acceleration(p, density, fp: FluidPairs, wp: WallPairs | None):
-    """−⟨∇p/ρ⟩ᵢ in the symmetric form of eq. (10); also the per-(slot, feature) wall parts.
+    """−⟨∇p/ρ⟩ᵢ in the symmetric form of eq. (10); also the per-(link, slot) wall parts.
 
     A mirrored neighbour carries p_j plus the wall's hydrostatic head (``WallPairs.head``)."""
     pij = (p[:, None] + p[fp.j]) / density
     total = -jnp.sum(fp.gw * pij[..., None], axis=1)
     if wp is None:
         return total, None
-    i, _ = wp.row_particles(p.shape[0])
-    pw = (p[i][:, None] + p[wp.j])[:, :, None] / density + wp.head
+    i, _ = wp.particles(p.shape[0])
+    pw = (p[i][:, None] + p[wp.j]) / density + wp.head
     per_triple = -wp.gw * pw[..., None]
-    return total + wp.to_particles(jnp.sum(per_triple, axis=(1, 2)), p.shape[0]), per_triple
+    return total + wp.to_particles(jnp.sum(per_triple, axis=1), p.shape[0]), per_triple
 
 
 def ppe_coefficients(fp: FluidPairs, wp: WallPairs | None):
@@ -109,8 +108,7 @@ def ppe_coefficients(fp: FluidPairs, wp: WallPairs | None):
     coef = fp.lap
     if wp is None:
         return coef
-    wall = jnp.sum(wp.lap, axis=2)
-    return coef + wp.to_particles(wall[:, :-1], coef.shape[0])  # the last slot is i's own ghost
+    return coef + wp.to_particles(wp.lap[:, :-1], coef.shape[0])  # the last slot is i's own ghost
 
 
 def compact_slots(coef, j, n_slots: int):
@@ -170,18 +168,18 @@ GUARD_SWEEPS = 4
 
 
 class Guard(eqx.Module):
-    """What the impermeability guard did in one step.
+    """What the impermeability guard did in one step, on the near-wall rows.
 
     Attributes:
-        dv: (N, C, dim) velocity change given to particle i by candidate feature c (m/s).
-        v_wall: (N, C, dim) wall velocity at the nearest point of that feature (m/s).
+        dv: (R, C, dim) velocity change given to row r's particle by its candidate feature c (m/s).
+        v_wall: (R, C, dim) wall velocity at the nearest point of that feature (m/s).
     """
 
     dv: jax.Array
     v_wall: jax.Array
 
 
-def impermeability(x, v, dt, feats, cand, mask, clearance_min):
+def impermeability(x, v, dt, feats, rows, cand, clearance_min):
     """Stop particles from approaching a wall closer than ``clearance_min`` within one step.
 
     The mirrored terms bound the wall-normal velocity only in proportion to how complete the kernel
@@ -194,49 +192,55 @@ def impermeability(x, v, dt, feats, cand, mask, clearance_min):
     feature so that the exact wall reaction keeps momentum conserved. Slots are treated one after the
     other, so that two faces of a corner do not both remove the same velocity, and the sweep over
     them is repeated ``GUARD_SWEEPS`` times, so that an acute wedge's two faces are both met.
+    Only the near-wall ``rows`` (:func:`jaxfsi.sph.pairs.near_wall_rows`, padding = N) have
+    candidates ``cand`` (R, C); every other particle is left as it is.
 
     Returns the corrected velocity (N, dim) and the :class:`Guard` record.
     """
-    n_feat = feats.kind.shape[0]
-    rows = jax.tree.map(lambda a: a[jnp.clip(cand, 0, n_feat - 1)], feats)
-    dist, normal, v_wall, valid = jax.vmap(jax.vmap(ierp.clearance, in_axes=(0, None)))(rows, x)
-    valid = valid & (cand < n_feat) & mask[:, None]
-    dvs = [jnp.zeros_like(v) for _ in range(cand.shape[1])]
+    n, n_feat = x.shape[0], feats.kind.shape[0]
+    i = jnp.clip(rows, 0, n - 1)
+    feat_rows = jax.tree.map(lambda a: a[jnp.clip(cand, 0, n_feat - 1)], feats)
+    dist, normal, v_wall, valid = jax.vmap(jax.vmap(ierp.clearance, in_axes=(0, None)))(feat_rows,
+                                                                                        x[i])
+    valid = valid & (cand < n_feat) & (rows < n)[:, None]
+    v_row = v[i]
+    dvs = [jnp.zeros_like(v_row) for _ in range(cand.shape[1])]
     for _ in range(GUARD_SWEEPS):
         for c in range(cand.shape[1]):
-            u_n = jnp.sum((v - v_wall[:, c]) * normal[:, c], axis=-1)
+            u_n = jnp.sum((v_row - v_wall[:, c]) * normal[:, c], axis=-1)
             slowest = jnp.minimum(0.0, (dist[:, c] - clearance_min) / -dt)
             dv_n = jnp.where(valid[:, c] & (u_n < slowest), slowest - u_n, 0.0)
             dv = dv_n[:, None] * normal[:, c]
-            v = v + dv
+            v_row = v_row + dv
             dvs[c] = dvs[c] + dv
-    return v, Guard(dv=jnp.stack(dvs, axis=1), v_wall=v_wall)
+    dv = jnp.stack(dvs, axis=1)
+    return v.at[rows].add(jnp.sum(dv, axis=1), mode="drop"), Guard(dv=dv, v_wall=v_wall)
 
 
 def wall_loads(per_triple_accel, mass, wp: WallPairs, n_features: int, guard: Guard, dt):
     """Sum −m aᵢ over the triples of each feature, and the guard's impulses −m Δv/Δt: the force
-    each feature receives (eq. 25), per (near-wall row, feature) for the moments, and the power the
-    walls put into the fluid."""
-    f_triple = -mass * per_triple_accel  # (R, K+1, C, dim): force on the wall
-    f_guard = -mass * guard.dv / dt  # (N, C, dim); non-zero on near-wall rows only
-    i, real = wp.row_particles(guard.dv.shape[0])
-    f_ic = jnp.sum(f_triple, axis=1) + jnp.where(real[:, None, None], f_guard[i], 0.0)
-    ids = wp.feature.reshape(-1)
-    force = jax.ops.segment_sum(f_ic.reshape(-1, f_ic.shape[-1]), ids, num_segments=n_features + 1)
+    each feature receives (eq. 25), per link for the moments, and the power the walls put into
+    the fluid."""
+    f_triple = -mass * per_triple_accel  # (L, K+1, dim): force on the wall
+    f_guard = -mass * guard.dv / dt  # (R, C, dim)
+    links = wp.links
+    real = links.row < f_guard.shape[0]
+    row = jnp.clip(links.row, 0, f_guard.shape[0] - 1)
+    f_link = jnp.sum(f_triple, axis=1) + jnp.where(real[:, None], f_guard[row, links.slot], 0.0)
+    force = jax.ops.segment_sum(f_link, links.feature, num_segments=n_features + 1)
     power = -jnp.sum(f_triple * wp.v_wall) - jnp.sum(f_guard * guard.v_wall)
-    return force[:n_features], f_ic, power
+    return force[:n_features], f_link, power
 
 
-def moments(f_ic, wp: WallPairs, origin, n_features: int):
+def moments(f_link, wp: WallPairs, origin, n_features: int):
     """Moment of each feature's load about its origin, applied at the nearest points: the
     z-moment (F,) in 2D, the vector (F, 3) in 3D."""
-    feat = jnp.clip(wp.feature, 0, n_features - 1)
-    arm = wp.contact - origin[feat]
+    feature = wp.links.feature
+    arm = wp.contact - origin[jnp.clip(feature, 0, n_features - 1)]
     if arm.shape[-1] == 2:
-        m = arm[..., 0] * f_ic[..., 1] - arm[..., 1] * f_ic[..., 0]
+        m = arm[..., 0] * f_link[..., 1] - arm[..., 1] * f_link[..., 0]
     else:
-        m = jnp.cross(arm, f_ic)
-    live = (wp.feature < n_features).reshape(wp.feature.shape + (1,) * (m.ndim - 2))
+        m = jnp.cross(arm, f_link)
+    live = (feature < n_features).reshape(feature.shape + (1,) * (m.ndim - 1))
     m = jnp.where(live, m, 0.0)
-    flat = m.reshape((-1,) + m.shape[2:])
-    return jax.ops.segment_sum(flat, wp.feature.reshape(-1), num_segments=n_features + 1)[:n_features]
+    return jax.ops.segment_sum(m, feature, num_segments=n_features + 1)[:n_features]

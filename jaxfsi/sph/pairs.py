@@ -31,23 +31,41 @@ class FluidPairs(eqx.Module):
     lap: Float[Array, "n k"]
 
 
-class WallPairs(eqx.Module):
-    """Mirrored pairs: for every near-wall particle i (a row), every neighbour slot plus i itself
-    (its own ghost), and every candidate feature.
-
-    Only the R particles that have a candidate feature get a row (``near_wall_rows``): far from
-    the walls every triple's weight is zero, and in a dam break nine particles in ten are far.
+class WallLinks(eqx.Module):
+    """The (near-wall particle, candidate feature) pairs that get mirrored pairs: one link per
+    feature a particle may see, so that the triples' count follows the links actually present
+    instead of every row times the candidate capacity (in a 2D dam break a near-wall particle has
+    one feature, a quarter of its four slots; in 3D one or two of eight).
 
     Attributes:
-        rows: (R,) the particle of each row (padding = N).
-        j: (R, K+1) partner index (last slot is i itself).
-        feature: (R, C) candidate feature ids (padding = n_features).
-        weight: (R, K+1, C) IERP weight of the triple (0 where it does not act).
-        gw: (R, K+1, C, dim) weight · V ∇_i W(x_i − M x_j).
-        lap: (R, K+1, C) weight · V · 2|dW/dr|/r at the mirrored distance.
-        v_wall: (R, K+1, C, dim) wall velocity where the pair interacts.
-        normal: (R, K+1, C, dim) reflection normal (slip ghosts), zero for point mirrors.
-        head: (R, K+1, C) [(g − a_wall) + max(0, (v_j − v_wall)·e)/Δt]·(M x_j − x_j) (m²/s²),
+        row: (L,) the near-wall row (:func:`near_wall_rows`) the link belongs to (padding = R).
+        slot: (L,) which of the row's candidate slots it is (the guard's impulses are per slot).
+        particle: (L,) the particle i (padding = N).
+        feature: (L,) the feature id (padding = n_features).
+    """
+
+    row: Int[Array, " l"]
+    slot: Int[Array, " l"]
+    particle: Int[Array, " l"]
+    feature: Int[Array, " l"]
+
+
+class WallPairs(eqx.Module):
+    """Mirrored pairs: for every link (a near-wall particle i and one of its candidate features),
+    every neighbour slot of i plus i itself (its own ghost).
+
+    Far from the walls every triple's weight is zero, and in a dam break nine particles in ten
+    are far, so only the links get rows (:func:`wall_links`).
+
+    Attributes:
+        links: the (particle, feature) pair of each row.
+        j: (L, K+1) partner index (last slot is i itself).
+        weight: (L, K+1) IERP weight of the triple (0 where it does not act).
+        gw: (L, K+1, dim) weight · V ∇_i W(x_i − M x_j).
+        lap: (L, K+1) weight · V · 2|dW/dr|/r at the mirrored distance.
+        v_wall: (L, K+1, dim) wall velocity where the pair interacts.
+        normal: (L, K+1, dim) reflection normal (slip ghosts), zero for point mirrors.
+        head: (L, K+1) [(g − a_wall) + max(0, (v_j − v_wall)·e)/Δt]·(M x_j − x_j) (m²/s²),
             e the unit vector from x_j to its mirror: the ghost's pressure exceeds p_j by ρ₀ times
             this, in the PPE's Laplacian and in the projection's gradient alike. It is the
             projection's Neumann condition — the wall-normal pressure gradient that cancels, within
@@ -56,36 +74,63 @@ class WallPairs(eqx.Module):
             ghosts carry v_j unchanged). The gravity part holds still water up; the
             approach part is one-sided: walls push against an approach and never pull a particle
             that leaves (a wall has no tension).
-        contact: (R, C, dim) nearest point of each feature to particle i (eq. 25's point).
+        contact: (L, dim) nearest point of the feature to particle i (eq. 25's point).
     """
 
-    rows: Int[Array, " r"]
-    j: Int[Array, "r k1"]
-    feature: Int[Array, "r c"]
-    weight: Float[Array, "r k1 c"]
-    gw: Float[Array, "r k1 c d"]
-    lap: Float[Array, "r k1 c"]
-    v_wall: Float[Array, "r k1 c d"]
-    normal: Float[Array, "r k1 c d"]
-    head: Float[Array, "r k1 c"]
-    contact: Float[Array, "r c d"]
+    links: WallLinks
+    j: Int[Array, "l k1"]
+    weight: Float[Array, "l k1"]
+    gw: Float[Array, "l k1 d"]
+    lap: Float[Array, "l k1"]
+    v_wall: Float[Array, "l k1 d"]
+    normal: Float[Array, "l k1 d"]
+    head: Float[Array, "l k1"]
+    contact: Float[Array, "l d"]
 
-    def row_particles(self, n: int):
-        """Each row's particle index clipped into range, and whether the row is real."""
-        return jnp.clip(self.rows, 0, n - 1), self.rows < n
+    def particles(self, n: int):
+        """Each link's particle index clipped into range, and whether the link is real."""
+        return jnp.clip(self.links.particle, 0, n - 1), self.links.particle < n
 
-    def to_particles(self, per_row, n: int):
-        """Scatter a per-row quantity (R, ...) onto the N particles (zero off the rows)."""
-        out = jnp.zeros((n,) + per_row.shape[1:], per_row.dtype)
-        return out.at[self.rows].add(per_row, mode="drop")
+    def to_particles(self, per_link, n: int):
+        """Scatter-add a per-link quantity (L, ...) onto the N particles (zero off the links)."""
+        out = jnp.zeros((n,) + per_link.shape[1:], per_link.dtype)
+        return out.at[self.links.particle].add(per_link, mode="drop")
 
 
-def near_wall_rows(cand, mask, n_features: int, capacity: int):
-    """The particles with at least one candidate feature, packed into ``capacity`` rows (padding
-    = N), and whether there were more of them than rows (the WALL_ROWS_OVERFLOW condition)."""
-    near = jnp.any(cand < n_features, axis=1) & mask
-    (rows,) = jnp.nonzero(near, size=capacity, fill_value=cand.shape[0])
+def near_wall_rows(idx, n_fluid: int, n_anchors: int, mask, capacity: int):
+    """The particles with a wall anchor among their neighbours (hence at least one candidate
+    feature), packed into ``capacity`` rows (padding = N), and whether there were more of them
+    than rows (the WALL_ROWS_OVERFLOW condition).
+
+    Args:
+        idx: (N, K) neighbour indices into [fluid; anchors] (padding = list length).
+    """
+    near = jnp.any((idx >= n_fluid) & (idx < n_fluid + n_anchors), axis=1) & mask
+    (rows,) = jnp.nonzero(near, size=capacity, fill_value=n_fluid)
     return rows.astype(jnp.int32), jnp.sum(near) > capacity
+
+
+def wall_links(rows, cand, n_fluid: int, n_features: int, capacity: int):
+    """The (row, candidate slot) pairs holding a feature, packed into ``capacity`` links, and
+    whether there were more (the WALL_LINKS_OVERFLOW condition).
+
+    Args:
+        rows: (R,) near-wall particles (padding = N).
+        cand: (R, C) their candidate features (padding = ``n_features``).
+    """
+    n_rows, n_slots = cand.shape
+    valid = (cand < n_features) & (rows < n_fluid)[:, None]
+    (flat,) = jnp.nonzero(valid.reshape(-1), size=capacity, fill_value=n_rows * n_slots)
+    real = flat < n_rows * n_slots
+    row, slot = jnp.where(real, flat // n_slots, n_rows), flat % n_slots
+    safe = jnp.clip(row, 0, n_rows - 1)
+    links = WallLinks(
+        row=row.astype(jnp.int32),
+        slot=slot.astype(jnp.int32),
+        particle=jnp.where(real, rows[safe], n_fluid).astype(jnp.int32),
+        feature=jnp.where(real, cand[safe, slot], n_features).astype(jnp.int32),
+    )
+    return links, jnp.sum(valid) > capacity
 
 
 def _kernel_terms(d, support, dim, volume):
@@ -110,42 +155,32 @@ def fluid_pairs(x, mask, idx, support: float, volume):
     return pairs, wsum
 
 
-def wall_pairs(x, v, mask, fluid: FluidPairs, feats, cand, rows, support: float, volume, gravity,
-               dt):
-    """Mirrored pair weights for every (near-wall particle, neighbour or self, candidate feature)
-    triple, and the wall part of each particle's kernel sum; ``rows`` come from
-    :func:`near_wall_rows`, ``v`` (m/s) and ``dt`` (s) enter the ghosts' pressure head (see
-    :class:`WallPairs`)."""
+def wall_pairs(x, v, mask, fluid: FluidPairs, feats, links: WallLinks, support: float, volume,
+               gravity, dt):
+    """Mirrored pair weights for every (link, neighbour or self) triple, and the wall part of
+    each particle's kernel sum; ``links`` come from :func:`wall_links`, ``v`` (m/s) and ``dt``
+    (s) enter the ghosts' pressure head (see :class:`WallPairs`)."""
     n, dim = x.shape
     n_feat = feats.kind.shape[0]
-    real = rows < n
-    i = jnp.clip(rows, 0, n - 1)
+    real = links.particle < n
+    i = jnp.clip(links.particle, 0, n - 1)
     j = jnp.concatenate([fluid.j[i], i[:, None]], axis=1)
     ok = jnp.concatenate([fluid.ok[i], mask[i][:, None]], axis=1) & real[:, None]
-    feature = jnp.where(real[:, None], cand[i], n_feat)
-    cand_ok = feature < n_feat
-    feat_rows = jax.tree.map(lambda a: a[jnp.clip(feature, 0, n_feat - 1)], feats)
+    feat_rows = jax.tree.map(lambda a: a[jnp.clip(links.feature, 0, n_feat - 1)], feats)
 
-    def per_particle(x_i, x_js, v_js, feat_i, ok_i, cand_ok_i):
-        def per_feature(feat):
-            return jax.vmap(lambda x_j: ierp.mirror(feat, x_i, x_j))(x_js)
-
-        weight, x_m, v_wall, a_wall, normal = jax.vmap(per_feature, out_axes=1)(feat_i)
-        contact = jax.vmap(lambda f: ierp.nearest_point(f, x_i))(feat_i)
-        weight = weight * (ok_i[:, None] & cand_ok_i[None, :])
-        off = x_m - x_js[:, None, :]
-        approach = jnp.maximum(jnp.sum((v_js[:, None, :] - v_wall) * off, axis=-1), 0.0)
+    def per_link(x_i, x_js, v_js, feat, ok_l):
+        weight, x_m, v_wall, a_wall, normal = jax.vmap(lambda x_j: ierp.mirror(feat, x_i, x_j))(x_js)
+        weight = weight * ok_l
+        off = x_m - x_js
+        approach = jnp.maximum(jnp.sum((v_js - v_wall) * off, axis=-1), 0.0)
         head = jnp.sum((gravity - a_wall) * off, axis=-1) + approach / dt
-        return weight, x_m, v_wall, normal, head, contact
+        return weight, x_m, v_wall, normal, head, ierp.nearest_point(feat, x_i)
 
-    weight, x_m, v_wall, normal, head, contact = jax.vmap(per_particle)(
-        x[i], x[j], v[j], feat_rows, ok, cand_ok
-    )
-    w, gw, lap = _kernel_terms(x[i][:, None, None, :] - x_m, support, dim, volume)
+    weight, x_m, v_wall, normal, head, contact = jax.vmap(per_link)(x[i], x[j], v[j], feat_rows, ok)
+    w, gw, lap = _kernel_terms(x[i][:, None, :] - x_m, support, dim, volume)
     pairs = WallPairs(
-        rows=rows,
+        links=links,
         j=j,
-        feature=feature,
         weight=weight,
         gw=gw * weight[..., None],
         lap=lap * weight,
@@ -154,4 +189,4 @@ def wall_pairs(x, v, mask, fluid: FluidPairs, feats, cand, rows, support: float,
         head=head * (weight != 0.0),
         contact=contact,
     )
-    return pairs, pairs.to_particles(jnp.sum(w * weight, axis=(1, 2)), n)
+    return pairs, pairs.to_particles(jnp.sum(w * weight, axis=1), n)

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from ..errors import ErrorBit, flag
 from ..walls import ierp
 from . import isph, neighbours
-from .pairs import fluid_pairs, near_wall_rows, wall_pairs
+from .pairs import fluid_pairs, near_wall_rows, wall_links, wall_pairs
 
 
 class FluidStep(eqx.Module):
@@ -49,15 +49,18 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     slip = False
     if physics.walls is not None:
         slip = physics.walls.slip
+        n_feat = physics.walls.n_features
         feats = ierp.features(physics.walls, state.walls)
-        cand, bit = neighbours.candidates(
-            idx, n, state.walls.anchor_features, physics.walls.n_features,
-            physics.walls.candidate_capacity,
-        )
-        rows, too_many = near_wall_rows(cand, fl.mask, physics.walls.n_features,
-                                        fp_static.wall_rows)
-        errors = errors | bit | flag(too_many, ErrorBit.WALL_ROWS_OVERFLOW)
-        wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, cand, rows, fp_static.support,
+        anchor_features = state.walls.anchor_features
+        rows, too_many_rows = near_wall_rows(idx, n, anchor_features.shape[0], fl.mask,
+                                             fp_static.wall_rows)
+        idx_rows = jnp.where((rows < n)[:, None], idx[jnp.clip(rows, 0, n - 1)], nbrs.idx.shape[0])
+        cand, bit = neighbours.candidates(idx_rows, n, anchor_features, n_feat,
+                                          physics.walls.candidate_capacity)
+        links, too_many_links = wall_links(rows, cand, n, n_feat, fp_static.wall_links)
+        errors = (errors | bit | flag(too_many_rows, ErrorBit.WALL_ROWS_OVERFLOW)
+                  | flag(too_many_links, ErrorBit.WALL_LINKS_OVERFLOW))
+        wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, links, fp_static.support,
                                    fm.volume.astype(dtype), model.gravity.astype(dtype), dt)
         wsum = wsum + wsum_wall
 
@@ -85,7 +88,7 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     coef = isph.ppe_coefficients(fp, wp)
     present = jnp.sum(coef, axis=1)
     if wp is not None:
-        present = present + wp.to_particles(jnp.sum(wp.lap[:, -1, :], axis=1), n)  # own ghosts
+        present = present + wp.to_particles(wp.lap[:, -1], n)  # own ghosts
     deficit = jnp.maximum(fm.laplacian_full - present, 0.0).astype(jnp.float64)
     coef, partner, too_many = isph.compact_slots(coef, fp.j, min(fp_static.ppe_slots,
                                                                  coef.shape[1]))
@@ -101,7 +104,7 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     a_p, p_triple = isph.pressure_acceleration(p, density, fp, wp)
     v_new = jnp.where(fl.mask[:, None], v_star + dt * a_p, 0.0)
     if wp is not None:
-        v_new, guard = isph.impermeability(fl.x, v_new, dt, feats, cand, fl.mask,
+        v_new, guard = isph.impermeability(fl.x, v_new, dt, feats, rows, cand,
                                            fm.clearance.astype(dtype))
     x_new = fl.x + dt * v_new
 
@@ -109,8 +112,8 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     if wp is not None:
         triple = p_triple if visc_triple is None else p_triple + visc_triple
         mass = density * fm.volume.astype(dtype)
-        force, f_ic, power = isph.wall_loads(triple, mass, wp, physics.walls.n_features, guard, dt)
-        moment = isph.moments(f_ic, wp, feats.origin, physics.walls.n_features)
+        force, f_link, power = isph.wall_loads(triple, mass, wp, n_feat, guard, dt)
+        moment = isph.moments(f_link, wp, feats.origin, n_feat)
         loads = isph.WallLoads(force=force, moment=moment, power=power)
 
     return FluidStep(

@@ -22,8 +22,10 @@ class FluidPhysics(eqx.Module):
         ppe_slots: slots per row of the PPE operator, the neighbours inside the support (overflow
             sets PPE_SLOTS_OVERFLOW).
         viscous: whether the viscous term is traced (ν > 0 in the scene).
-        wall_rows: rows of the mirrored-pair arrays, one per near-wall particle (overflow sets
-            WALL_ROWS_OVERFLOW); unused without walls.
+        wall_rows: near-wall particles that get wall candidates and the guard, one row each
+            (overflow sets WALL_ROWS_OVERFLOW); unused without walls.
+        wall_links: rows of the mirrored-pair arrays, one per (near-wall particle, candidate
+            feature) link (overflow sets WALL_LINKS_OVERFLOW); unused without walls.
     """
 
     n_particles: int = eqx.field(static=True)
@@ -38,6 +40,7 @@ class FluidPhysics(eqx.Module):
     ppe_slots: int = eqx.field(static=True)
     viscous: bool = eqx.field(static=True)
     wall_rows: int = eqx.field(static=True)
+    wall_links: int = eqx.field(static=True)
 
 
 class FluidModel(eqx.Module):
