@@ -162,7 +162,7 @@ def candidate_capacity(scene: Scene) -> int:
 
 
 #: Particles per aggregate and the most aggregates of the default two-level PPE preconditioner.
-COARSE_SIZE, COARSE_MAX = 16, 512
+COARSE_SIZE, COARSE_MAX = 32, 512
 
 
 def cg_coarse(scene: Scene, n: int) -> int:

@@ -112,8 +112,8 @@ class Numerics:
     preconditioner takes 56 / 69 / 116 iterations at 2.5k / 10k / 40k particles (Jacobi alone
     138 / 258 / 494, about 3·sqrt(N)); a run that hits the cap stops with CG_NOT_CONVERGED.
     ``cg_coarse`` is the number of particle aggregates of the two-level preconditioner
-    (:mod:`jaxfsi.sph.coarse`): ``None`` means one per 16 particles, at most 512 (its dense
-    Cholesky factorisation costs M³/3 per step); 0 means Jacobi alone.
+    (:mod:`jaxfsi.sph.coarse`): ``None`` means one per 32 particles, at most 512 (its dense
+    inverse costs about M³ per step); 0 means Jacobi alone.
     """
 
     cg_tol: float = 1.0e-8

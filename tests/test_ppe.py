@@ -102,15 +102,17 @@ def test_cg_converges_and_differentiates(n_coarse):
 
 
 def test_two_level_cuts_the_iterations():
-    """On a 40 × 40 column's first step the coarse correction cuts Jacobi-CG's 108 iterations
-    to 59; the bound 0.7× fails a preconditioner that does nothing (1×) or little. The gain grows
-    with N, as the coarse space takes the error Jacobi is slowest on (a dam break at 5000
-    particles: 157 → 52)."""
+    """On a 40 × 40 column's first step a coarse correction on 100 aggregates (16 particles
+    each) cuts Jacobi-CG's 108 iterations to 59; the bound 0.7× fails a preconditioner that does
+    nothing (1×) or little. The gain grows with N, as the coarse space takes the error Jacobi is
+    slowest on (a dam break at 5000 particles: 157 → 52 on 313). The default, one aggregate per 32
+    particles, takes 73 here: fewer aggregates cost more iterations but less per iteration, and
+    at 5000 particles the whole solve less time (``benchmarks/fluid_throughput.py``)."""
     scene = jf.scenes.hydrostatic(depth=0.4, width=0.4, dx=0.01)
     counts = {}
-    for n_coarse in (0, None):
+    for n_coarse in (0, 100):
         physics, model, state = jf.build(scene.replace(numerics=jf.Numerics(cg_coarse=n_coarse)))
         step = stage.fluid_step(physics, model, state, state.nbrs)
         assert float(step.residual) <= float(model.fluid.cg_tol)
         counts[n_coarse] = int(step.iterations)
-    assert counts[None] < 0.7 * counts[0], counts
+    assert counts[100] < 0.7 * counts[0], counts

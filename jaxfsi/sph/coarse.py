@@ -7,10 +7,12 @@ neighbour hop per iteration. The additive two-level preconditioner
     M⁻¹ r = D⁻¹ r + Z E⁻¹ Zᵀ r,    E = Zᵀ A Z,
 
 removes that part in one step: Z is the indicator of particle aggregates (groups of about
-``size`` particles neighbouring in space), E the Galerkin coarse operator, factorised by Cholesky
-once per step. M⁻¹ is symmetric positive definite whenever A is, so CG stays CG. The aggregates
-are consecutive runs of the particles sorted along a Morton (Z-order) curve: compact in space,
-of equal size, and a static count, whatever the flow does.
+``size`` particles neighbouring in space), E the Galerkin coarse operator, inverted once per step
+(Cholesky, then E⁻¹ explicitly: each CG iteration then applies it as one matrix-vector product,
+where two triangular solves ran at a fraction of that speed on the CPU). M⁻¹ is symmetric positive
+definite whenever A is, so CG stays CG. The aggregates are consecutive runs of the particles
+sorted along a Morton (Z-order) curve: compact in space, of equal size, and a static count,
+whatever the flow does.
 """
 
 from __future__ import annotations
@@ -77,17 +79,17 @@ class TwoLevel(eqx.Module):
     Attributes:
         inv_diag: (N,) 1 / A_ii.
         agg: (N,) aggregate of each particle (``n_coarse`` for padding).
-        factor: (M, M) lower Cholesky factor of E.
+        coarse_inverse: (M, M) E⁻¹, symmetric.
     """
 
     inv_diag: jax.Array
     agg: jax.Array
-    factor: jax.Array
+    coarse_inverse: jax.Array
 
     def __call__(self, r):
-        n_coarse = self.factor.shape[0]
+        n_coarse = self.coarse_inverse.shape[0]
         r_coarse = jax.ops.segment_sum(r, self.agg, num_segments=n_coarse + 1)[:n_coarse]
-        y = jax.scipy.linalg.cho_solve((self.factor, True), r_coarse)
+        y = self.coarse_inverse @ r_coarse
         return self.inv_diag * r + jnp.append(y, 0.0)[self.agg]
 
 
@@ -110,4 +112,6 @@ def two_level(coef, j, deficit, diag, x, live, n_coarse: int) -> TwoLevel:
     padding rows and columns (``live`` false), as in :func:`jaxfsi.sph.isph.solve_pressure`."""
     agg = aggregates(x, live, n_coarse)
     e = galerkin(coef, j, deficit, agg, n_coarse)
-    return TwoLevel(inv_diag=1.0 / diag, agg=agg, factor=jnp.linalg.cholesky(e))
+    inverse = jax.scipy.linalg.cho_solve((jnp.linalg.cholesky(e), True), jnp.eye(n_coarse, dtype=e.dtype))
+    # Symmetrised, so that M⁻¹ is symmetric to round-off as CG requires.
+    return TwoLevel(inv_diag=1.0 / diag, agg=agg, coarse_inverse=0.5 * (inverse + inverse.T))

@@ -143,17 +143,20 @@ def solve_pressure(rhs, coef, j, deficit, padding, p_guess, x, *, tol, maxiter, 
     diag = jnp.where(padding, 1.0, jnp.sum(coef64, axis=1) + deficit)
     diag = jnp.where(diag > 0.0, diag, 1.0)
 
+    inv_diag = 1.0 / diag
+
     def jacobi(r):
-        return r / diag
+        return inv_diag * r
 
     precondition = jacobi
     if n_coarse > 0:
         precondition = coarse.two_level(coef64, j, deficit, diag, x, live, n_coarse)
 
     def matvec(q):
-        qi = jnp.where(live, q, 0.0)
-        a = jnp.sum(coef64 * (qi[:, None] - qi[j]), axis=1) + deficit * qi
-        return jnp.where(padding, q, a)
+        # A q = diag·q − Σ_k c_ik q_jk: padding rows are the identity (diag 1, no weights), and
+        # no weight couples a live row to padding, so q needs no masking. Masking it here (a
+        # select feeding the gather) doubled the cost of each product on the CPU.
+        return diag * q - jnp.sum(coef64 * q[j], axis=1)
 
     b = jnp.where(padding, 0.0, -rhs.astype(jnp.float64))
     x0 = jnp.where(padding, 0.0, p_guess.astype(jnp.float64))
