@@ -152,6 +152,11 @@ def _check_clearance(points, topo, dx: float):
 
 #: Default kernel support over dx, by dimension (FluidSpec.h_over_dx).
 H_OVER_DX = {2: 2.4, 3: 2.6}
+#: Default neighbour-list skin over dx, by dimension (Numerics.neighbour_skin). A wider skin
+#: rebuilds the list less often and costs more neighbours per step: in 2D 0.6 beats 0.3 (a dam
+#: break at 50 across, T ≤ 3: 20.0 s against 23.3 s); in 3D the list grows with the cube of the
+#: cutoff, and 0.6 cost 5 % more per step than 0.3.
+NEIGHBOUR_SKIN = {2: 0.6, 3: 0.3}
 #: Default wall-feature slots per particle, by dimension (Numerics.candidate_capacity).
 CANDIDATE_SLOTS = {2: 4, 3: 8}
 
@@ -270,7 +275,13 @@ def build(scene: Scene):
             state = State(t=state.t, step=state.step, errors=state.errors, walls=wstate)
         lo, hi = (np.asarray(c, float) for c in scene.domain)
         cutoff = support + 0.5 * anchor_spacing
-        skin = scene.numerics.neighbour_skin * spec.dx
+        skin_over_dx = scene.numerics.neighbour_skin
+        if skin_over_dx is None:
+            skin_over_dx = NEIGHBOUR_SKIN[scene.dim]
+        elif skin_over_dx < 0:
+            raise ValueError(f"Numerics.neighbour_skin = {skin_over_dx}: give a skin ≥ 0 (in units "
+                             "of dx), or None for the default")
+        skin = skin_over_dx * spec.dx
         # A particle has candidate features when an anchor is within the list's cutoff plus skin.
         reach = cutoff + skin + 0.5 * anchor_spacing
         fphys = FluidPhysics(

@@ -119,7 +119,8 @@ class Numerics:
     cg_tol: float = 1.0e-8
     cg_maxiter: int = 2000
     cg_coarse: int | None = None
-    neighbour_skin: float = 0.3
+    #: Neighbour-list skin over dx; ``None`` means 0.6 in 2D and 0.3 in 3D (``build.NEIGHBOUR_SKIN``).
+    neighbour_skin: float | None = None
     neighbour_capacity_multiplier: float = 1.3
     #: Wall features per particle; ``None`` means 4 in 2D and 8 in 3D. A run that needs more grows
     #: them (and recompiles), so this only trades compile time against time per step.
