@@ -109,7 +109,7 @@ class Numerics:
     """Solver controls. Iteration caps and capacities are static (they set array shapes).
 
     ``cg_maxiter`` only caps a failing solve (CG stops at ``cg_tol``): the default two-level
-    preconditioner takes 56 / 69 / 116 iterations at 2.5k / 10k / 40k particles (Jacobi alone
+    preconditioner takes 66 / 78 / 116 iterations at 2.5k / 10k / 40k particles (Jacobi alone
     138 / 258 / 494, about 3·sqrt(N)); a run that hits the cap stops with CG_NOT_CONVERGED.
     ``cg_coarse`` is the number of particle aggregates of the two-level preconditioner
     (:mod:`jaxfsi.sph.coarse`): ``None`` means one per 32 particles, at most 512 (its dense

@@ -33,24 +33,26 @@ def solve(matvec, b, *, x0, precondition, tol, maxiter: int):
         threshold = tol * b_norm + 1e-30
         r0 = rhs - mv(x0)
         z0 = precondition(r0)
-        init = (x0, r0, z0, jnp.vdot(r0, z0), jnp.int32(0))
+        init = (x0, r0, z0, jnp.vdot(r0, z0), jnp.vdot(r0, r0), jnp.int32(0))
 
         def cond(c):
-            _, r, _, _, k = c
-            return (k < maxiter) & (jnp.linalg.norm(r) > threshold)
+            *_, rr, k = c
+            return (k < maxiter) & (rr > threshold**2)
 
         def body(c):
-            x, r, p, rz, k = c
+            x, r, p, rz, _, k = c
             ap = mv(p)
             alpha = rz / jnp.vdot(p, ap)
             x = x + alpha * p
             r = r - alpha * ap
             z = precondition(r)
-            rz_new = jnp.vdot(r, z)
+            # ‖r‖² is reduced here beside ⟨r, z⟩ rather than in the loop's condition: one pass
+            # over r fewer per iteration.
+            rz_new, rr = jnp.vdot(r, z), jnp.vdot(r, r)
             p = z + (rz_new / rz) * p
-            return x, r, p, rz_new, k + 1
+            return x, r, p, rz_new, rr, k + 1
 
-        x, r, _, _, k = lax.while_loop(cond, body, init)
+        x, r, _, _, _, k = lax.while_loop(cond, body, init)
         rel = jnp.linalg.norm(r) / jnp.where(b_norm > 0, b_norm, 1.0)
         return x, (k, rel)
 

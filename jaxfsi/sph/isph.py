@@ -119,7 +119,7 @@ def compact_slots(coef, j, n_slots: int):
     the skin, so only about 17 of its 49 slots (2D) carry a Laplacian weight; CG applies the
     operator some 50 times a step, and on the packed rows each application costs half."""
     nonzero = coef != 0
-    slot = jnp.where(nonzero, jnp.cumsum(nonzero, axis=1) - 1, n_slots)
+    slot = jnp.where(nonzero, jnp.cumsum(nonzero, axis=1, dtype=jnp.int32) - 1, n_slots)
     row = jnp.broadcast_to(jnp.arange(coef.shape[0])[:, None], coef.shape)
     packed = jnp.zeros((coef.shape[0], n_slots), coef.dtype).at[row, slot].set(coef, mode="drop")
     partner = jnp.zeros((coef.shape[0], n_slots), j.dtype).at[row, slot].set(j, mode="drop")

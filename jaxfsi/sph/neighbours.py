@@ -37,13 +37,14 @@ def list_positions(physics: FluidPhysics, x_fluid, anchors):
 
 
 def candidates(idx_fluid_rows, n_fluid: int, anchor_features, n_features: int, capacity: int):
-    """Each particle's distinct wall features, from the anchors among its neighbours.
+    """Each asked-about particle's distinct wall features, from the anchors among its neighbours.
 
     Args:
-        idx_fluid_rows: (N, K) neighbour indices into [fluid; anchors] (padding = list length).
+        idx_fluid_rows: (R, K) neighbour indices into [fluid; anchors] of R particles (all of
+            them, or only the near-wall rows; padding = list length).
         anchor_features: (A, M) feature ids per anchor, padded with ``n_features``.
     Returns:
-        (N, capacity) feature ids padded with ``n_features``, and the CANDIDATE_OVERFLOW bit.
+        (R, capacity) feature ids padded with ``n_features``, and the CANDIDATE_OVERFLOW bit.
     """
     n_anchors = anchor_features.shape[0]
     a = idx_fluid_rows - n_fluid
