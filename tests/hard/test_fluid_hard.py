@@ -146,18 +146,20 @@ def test_jet_over_a_convex_corner_into_a_wedge(dtype):
     assert np.min(x[:, 1]) < 0.1  # the jet has reached the wedge
 
 
-def test_piston_bore_3d_starts_cleanly():
-    """The same bore in a 3D channel 0.1 m across (750 particles), through the piston's start
-    (0.1 s, 140 steps): the 3D scene with a moving mesh. Its full run into the far wall (0.7 s,
-    969 steps) takes 219 s here and is reported, not tested: no error, energy excess 0.41 % of the
-    piston's work (0.19 of 45.6 J). Energy: the excess arises during the start, as
-    in 2D, here 1.3 % of the work done by 0.1 s; 2 % bounds it (the same known gap)."""
-    scene = jf.scenes.piston_bore(dim=3, breadth=0.1, **{**BORE, "dx": 0.02, "t_end": 0.1})
+def test_piston_bore_3d_hits_the_far_wall():
+    """The same bore in a 3D channel 0.1 m across (750 particles, dx = 0.02 m) with a moving mesh,
+    run to 0.7 s (969 steps, about 160 s here): the bore hits the far wall and runs up it.
+    Pressure: 10 ρu² as in 2D (measured 0.23 ρu² at this size). Energy: the excess arises during
+    the piston's start, as in 2D (1.3 % of the work done by 0.1 s, the same known gap), and then
+    stays: 0.19 J, 0.41 % of the whole run's 45.6 J; 1 % bounds it."""
+    scene = jf.scenes.piston_bore(dim=3, breadth=0.1, **{**BORE, "dx": 0.02})
     scene = scene.replace(probes=scene.probes + (PeakPressure(name="peak_pressure"),))
     result = jf.run(scene, save_dt=0.02, progress=False)
     work = float(result.state.energy.wall_work)
+    assert work > 0.0
     piston_x = float(np.asarray(result.state.walls.vertices)[-1, 0])
-    _assert_hard(result, 750, ((piston_x, 0.0), (BORE["length"], 0.0)), 0.02 * work,
+    _assert_hard(result, 750, ((piston_x, 0.0), (BORE["length"], 0.0)), 0.01 * work,
                  10.0 * RHO * scene.fluid.expected_speed**2)
     x = np.asarray(result.state.fluid.x)
     assert np.all((x[:, 1] > 0.0) & (x[:, 1] < 0.1) & (x[:, 2] < scene.params["height"]))
+    assert float(np.max(x[:, 2])) > 2 * BORE["depth"]
