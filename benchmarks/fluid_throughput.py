@@ -48,7 +48,7 @@ SIZES = {2: (2500, 10000, 40000), 3: (10000, 40000)}
 QUICK = {2: 2, 3: 1}
 #: Error bits a larger capacity cures, and how many times the capacities may grow.
 OVERFLOW = (jf.ErrorBit.NEIGHBOUR_OVERFLOW | jf.ErrorBit.CANDIDATE_OVERFLOW
-            | jf.ErrorBit.WALL_ROWS_OVERFLOW)
+            | jf.ErrorBit.WALL_ROWS_OVERFLOW | jf.ErrorBit.WALL_LINKS_OVERFLOW)
 MAX_GROWTH = 3
 #: Particles across L of the coarse scene that sets the particles-per-across³ scaling.
 PROBE_ACROSS = 4
@@ -92,12 +92,13 @@ def chunk(physics, model, state, n_steps: int):
 
 def roomier(scene, growth: int):
     """``scene`` with larger neighbour and candidate capacities and, once grown, a near-wall row
-    for every particle (``growth`` = 0 leaves it as it is)."""
+    for every particle and a link for every candidate slot (``growth`` = 0 leaves it as it is)."""
     numerics = scene.numerics
     return scene.replace(numerics=dataclasses.replace(
         numerics, neighbour_capacity_multiplier=numerics.neighbour_capacity_multiplier + 0.3 * growth,
         candidate_capacity=candidate_capacity(scene) * 2**growth,
-        wall_rows=numerics.wall_rows if growth == 0 else 2**62))
+        wall_rows=numerics.wall_rows if growth == 0 else 2**62,
+        wall_links=numerics.wall_links if growth == 0 else 2**62))
 
 
 def time_chunks(scene, steps: int, repeats: int) -> dict:

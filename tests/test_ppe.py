@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import jaxfsi as jf
-from jaxfsi.sph import coarse, isph, neighbours, stage
-from jaxfsi.sph.pairs import fluid_pairs, near_wall_rows, wall_links, wall_pairs
+from jaxfsi.sph import coarse, isph, stage
+from jaxfsi.sph.pairs import fluid_pairs, wall_pairs
 from jaxfsi.walls import ierp
 
 
@@ -24,12 +24,11 @@ def _operator():
     idx = nbrs.idx[:n]
     fp, _ = fluid_pairs(x, state.fluid.mask, idx, physics.fluid.support, model.fluid.volume)
     feats = ierp.features(physics.walls, state.walls)
-    n_feat = physics.walls.n_features
-    rows, too_many_rows = near_wall_rows(idx, n, state.walls.anchor_features.shape[0],
-                                         state.fluid.mask, n)
-    cand, _ = neighbours.candidates(idx[rows], n, state.walls.anchor_features, n_feat, 8)
-    links, too_many_links = wall_links(rows, cand, n, n_feat, 8 * n)
-    assert not (too_many_rows or too_many_links)
+    _, _, links, bits = stage.near_wall_links(idx, nbrs.idx.shape[0], state.fluid.mask,
+                                              state.walls.anchor_features,
+                                              physics.walls.n_features, n_rows=n, n_slots=8,
+                                              n_links=8 * n)
+    assert int(bits) == 0
     wp, _ = wall_pairs(x, state.fluid.v, state.fluid.mask, fp, feats, links,
                        physics.fluid.support, model.fluid.volume, model.gravity, model.dt)
     coef = isph.ppe_coefficients(fp, wp)

@@ -35,6 +35,24 @@ def update_neighbours(physics, state):
     return nbrs, flag(nbrs.did_buffer_overflow, ErrorBit.NEIGHBOUR_OVERFLOW)
 
 
+def near_wall_links(idx, list_length: int, mask, anchor_features, n_features: int, *,
+                    n_rows: int, n_slots: int, n_links: int):
+    """The near-wall rows, their candidate features and the (particle, feature) links, from the
+    neighbour list's fluid rows ``idx`` (N, K) (padding = ``list_length``).
+
+    Returns rows (R,), candidates (R, C), :class:`~jaxfsi.sph.pairs.WallLinks` and the
+    CANDIDATE / WALL_ROWS / WALL_LINKS overflow bits.
+    """
+    n = idx.shape[0]
+    rows, too_many_rows = near_wall_rows(idx, n, anchor_features.shape[0], mask, n_rows)
+    idx_rows = jnp.where((rows < n)[:, None], idx[jnp.clip(rows, 0, n - 1)], list_length)
+    cand, bit = neighbours.candidates(idx_rows, n, anchor_features, n_features, n_slots)
+    links, too_many_links = wall_links(rows, cand, n, n_features, n_links)
+    bits = (bit | flag(too_many_rows, ErrorBit.WALL_ROWS_OVERFLOW)
+            | flag(too_many_links, ErrorBit.WALL_LINKS_OVERFLOW))
+    return rows, cand, links, bits
+
+
 def fluid_step(physics, model, state, nbrs) -> FluidStep:
     """Stages 2–4: predictor, pressure Poisson equation and projection at xⁿ."""
     fp_static, fm, fl = physics.fluid, model.fluid, state.fluid
@@ -51,15 +69,12 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
         slip = physics.walls.slip
         n_feat = physics.walls.n_features
         feats = ierp.features(physics.walls, state.walls)
-        anchor_features = state.walls.anchor_features
-        rows, too_many_rows = near_wall_rows(idx, n, anchor_features.shape[0], fl.mask,
-                                             fp_static.wall_rows)
-        idx_rows = jnp.where((rows < n)[:, None], idx[jnp.clip(rows, 0, n - 1)], nbrs.idx.shape[0])
-        cand, bit = neighbours.candidates(idx_rows, n, anchor_features, n_feat,
-                                          physics.walls.candidate_capacity)
-        links, too_many_links = wall_links(rows, cand, n, n_feat, fp_static.wall_links)
-        errors = (errors | bit | flag(too_many_rows, ErrorBit.WALL_ROWS_OVERFLOW)
-                  | flag(too_many_links, ErrorBit.WALL_LINKS_OVERFLOW))
+        rows, cand, links, bits = near_wall_links(
+            idx, nbrs.idx.shape[0], fl.mask, state.walls.anchor_features, n_feat,
+            n_rows=fp_static.wall_rows, n_slots=physics.walls.candidate_capacity,
+            n_links=fp_static.wall_links,
+        )
+        errors = errors | bits
         wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, links, fp_static.support,
                                    fm.volume.astype(dtype), model.gravity.astype(dtype), dt)
         wsum = wsum + wsum_wall
