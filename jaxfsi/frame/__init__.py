@@ -5,9 +5,11 @@ from .build import build_frame
 from .drive import run_frame
 from .spec import (
     Circle,
+    Contact,
     DisplacementControl,
     FrameSpec,
     GeneralSection,
+    HalfPlane,
     Material,
     Member,
     NodalLoad,
@@ -21,7 +23,7 @@ from .step import frame_step
 from .types import FrameModel, FramePhysics, FrameState
 
 __all__ = [
-    "Circle", "DisplacementControl", "FrameModel", "FramePhysics", "FrameSpec", "FrameState",
-    "GeneralSection", "Material", "Member", "NodalLoad", "Rectangle", "Support", "build_frame",
+    "Circle", "Contact", "DisplacementControl", "FrameModel", "FramePhysics", "FrameSpec", "FrameState",
+    "GeneralSection", "HalfPlane", "Material", "Member", "NodalLoad", "Rectangle", "Support", "build_frame",
     "fixed", "frame_step", "pinned", "roller", "run_frame",
 ]

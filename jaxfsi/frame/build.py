@@ -3,13 +3,16 @@ elements, section constants and padding to capacities (host side, numpy)."""
 
 from __future__ import annotations
 
+import math
+
 import jax.numpy as jnp
 import numpy as np
 
 from . import sections as sec
 from .asi_gauss import initial_points
+from .contact import ring_template
 from .spec import FrameSpec
-from .types import FrameModel, FramePhysics, FrameState
+from .types import ContactModel, ContactState, FrameModel, FramePhysics, FrameState
 from .validate import check_mechanism, check_spec
 
 DOF_NAMES = {2: ("ux", "uy", "rz"), 3: ("ux", "uy", "uz", "rx", "ry", "rz")}
@@ -80,6 +83,30 @@ def _loads(spec, ndof):
             np.array(factors, float), np.array(scaled, bool))
 
 
+def _contact(spec, dim, member_of, L0, n_el, dtype):
+    """The contact model's traced part and its static counts (stations per element, particles per
+    station), or (None, 0, 0) without contact."""
+    c = spec.contact
+    if c is None:
+        return None, 0, 0
+    d = float(c.particle_diameter)
+    rings = [ring_template(spec.sections[spec.members[m].section], d, dim) for m in member_of]
+    n_p = max(r[0].shape[0] for r in rings)
+    pts, nrm, ok = np.zeros((n_el, n_p, 2)), np.zeros((n_el, n_p, 2)), np.zeros((n_el, n_p), bool)
+    for k, (p, q) in enumerate(rings):
+        pts[k, : p.shape[0]], nrm[k, : p.shape[0]], ok[k, : p.shape[0]] = p, q, True
+    walls = c.walls
+    point = np.array([w.point for w in walls], float).reshape(len(walls), dim)
+    normal = np.array([w.normal for w in walls], float).reshape(len(walls), dim)
+    normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
+    a = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    model = ContactModel(
+        restitution=a(c.restitution), friction=a(c.friction), diameter=a(d),
+        stabilisation_steps=a(c.stabilisation_steps), wall_point=a(point), wall_normal=a(normal),
+        ring=a(pts), ring_normal=a(nrm), ring_mask=jnp.asarray(ok))
+    return model, max(1, math.ceil(float(np.max(L0)) / d - 1e-9)), n_p
+
+
 def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
     """Validate ``spec`` and build the frame's static physics, traced model and initial state.
 
@@ -107,6 +134,7 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
     hist = spec.control.history if spec.control is not None and spec.control.history else None
     ctrl = hist if hist else ((0.0, 1e30), (0.0, 1e30))  # the identity u = t for t ≥ 0
     f = lambda a: jnp.asarray(_pad(np.asarray(a, float), n_el), dtype)  # noqa: E731
+    contact, stations, ring = _contact(spec, dim, _pad(member_of, n_el), L0, n_el, dtype)
     model = FrameModel(
         E=f(E), G=f(E / (2.0 * (1.0 + nu))), sigma_y=f([mats[i].sigma_y for i in mat_of]),
         rho=f([mats[i].rho for i in mat_of]), **{k: f(v) for k, v in props.items()}, L0=f(L0),
@@ -122,7 +150,8 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
         rayleigh_stiffness=jnp.asarray(spec.rayleigh_stiffness, dtype),
         newton_tol=jnp.asarray(spec.newton_tol if np.dtype(dtype) == np.float64 else max(spec.newton_tol, 1e-5),
                                dtype),
-        krylov_tol=jnp.asarray(spec.krylov_tol, jnp.float64))  # the Krylov solve runs in float64
+        krylov_tol=jnp.asarray(spec.krylov_tol, jnp.float64),  # the Krylov solve runs in float64
+        contact=contact)
     control = -1
     if spec.analysis == "static" and spec.control is not None:
         control = spec.control.node * ndof + spec.control.dof
@@ -134,7 +163,8 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
         newton_max_iter=int(spec.newton_max_iter), newton_fixed_iterations=bool(spec.newton_fixed_iterations),
         matrix_free=spec.linear_solver == "matrix_free" or (
             spec.linear_solver == "auto" and n_el > spec.matrix_free_above),
-        krylov_max_iter=int(spec.krylov_max_iter))
+        krylov_max_iter=int(spec.krylov_max_iter), contact=contact is not None, contact_stations=stations,
+        contact_ring=ring, n_walls=len(spec.contact.walls) if contact is not None else 0)
     state = initial_state(phys, model, spec, _pad(conn, n_el), X.shape[0], dtype, gravity)
     if not phys.dynamic:
         check_mechanism(phys, model, state, n_user=len(spec.nodes), names=DOF_NAMES[dim])
@@ -181,5 +211,8 @@ def initial_state(phys, model, spec, conn, n_real, dtype, gravity) -> FrameState
         load_factor=jnp.asarray(0.0 if not phys.dynamic else 1.0, dtype), reaction=zeros(nn, ndof),
         f_ext=f0, kinetic=0.5 * jnp.sum(mass * v**2), elastic=zeros(), plastic_dissipation=zeros(),
         damping_dissipation=zeros(), event_energy=zeros(), external_work=zeros(), newton_iterations=jnp.int32(0),
-        linear_iterations=jnp.int32(0))
+        linear_iterations=jnp.int32(0),
+        contact=None if not phys.contact else ContactState(
+            force=zeros(nn, ndof), stabilising=zeros(nn, ndof), work=zeros(), stabilisation_work=zeros(),
+            pairs=jnp.int32(0), min_gap=jnp.asarray(jnp.inf, dtype)))
 

@@ -52,3 +52,30 @@ class Energy(Probe):
 
     def __call__(self, physics, model, state):
         return getattr(state.frame, self.field)
+
+
+class CenterVelocity(Probe):
+    """Velocity (m/s) of the frame's centre of mass along axis ``component`` (lumped masses)."""
+
+    component: int = eqx.field(static=True, default=1)
+
+    def __call__(self, physics, model, state):
+        from .assembly import lumped_mass
+
+        m = lumped_mass(physics.frame, model.frame, state.frame.conn)[:, self.component]
+        return jnp.sum(m * state.frame.v[:, self.component]) / jnp.sum(m)
+
+
+class ContactGap(Probe):
+    """The smallest surface gap (m) of any contact particle to a wall at the start of the last step
+    (negative when penetrated)."""
+
+    def __call__(self, physics, model, state):
+        return state.frame.contact.min_gap
+
+
+class ContactPairs(Probe):
+    """Active contact pairs of the last step."""
+
+    def __call__(self, physics, model, state):
+        return state.frame.contact.pairs

@@ -129,6 +129,36 @@ class DisplacementControl:
 
 
 @dataclasses.dataclass(frozen=True)
+class HalfPlane:
+    """A rigid wall the members may touch (a floor, an obstacle): the half-space behind the plane
+    through ``point`` (m) with unit outward ``normal`` (pointing into the open side), each of length
+    ``dim``. Fixed in space; it has infinite mass in the contact model."""
+
+    point: tuple[float, ...]
+    normal: tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Contact:
+    """Particle-based contact of the members (paper §3(2), eqs. (15)–(20)).
+
+    Contact particles of diameter ``particle_diameter`` (m; 0.02 in the paper's tsunami case) are
+    laid on every member's surface (sections must be a :class:`Rectangle` or a :class:`Circle`);
+    each particle's outermost point lies on the real surface, so a member touches a wall when its
+    surface does. Against ``walls`` (half-planes) the impulse-based normal force (15) acts with
+    restitution ``restitution`` (e), Coulomb friction (17)(18) with coefficient ``friction`` (μ),
+    and a stabilising force pushes penetrated particles out at a speed of at most
+    penetration / (``stabilisation_steps`` Δt). Member–member contact is not yet supported.
+    """
+
+    walls: tuple[HalfPlane, ...] = ()
+    restitution: float = 0.15
+    friction: float = 0.0
+    particle_diameter: float = 0.02
+    stabilisation_steps: float = 10.0
+
+
+@dataclasses.dataclass(frozen=True)
 class FrameSpec:
     """A frame of Timoshenko members solved by ASI-Gauss (paper §3(1); Lynn & Isobe 2007).
 
@@ -168,6 +198,7 @@ class FrameSpec:
             diagonal scaling); krylov_max_iter: its cap per solve. A solve that misses the
             tolerance sets ``ErrorBit.CG_NOT_CONVERGED``.
         spare_nodes, spare_elements: padded slots reserved for fracture (which creates nodes).
+        contact: the members' contact model (:class:`Contact`), or None: no contact is traced.
     """
 
     nodes: tuple[tuple[float, ...], ...]
@@ -196,3 +227,4 @@ class FrameSpec:
     krylov_max_iter: int = 2000
     spare_nodes: int = 0
     spare_elements: int = 0
+    contact: Contact | None = None

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from ..errors import ErrorBit, flag
-from . import asi_gauss
+from . import asi_gauss, contact
 from .assembly import element_strain_increments, internal_forces, lumped_mass, section_constants, section_matrices
 from .element import node_config
 from .linear import Tangent, dense_bordered, krylov_bordered
@@ -82,6 +82,9 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
     nn, ndof, dim = fphys.n_nodes, fphys.ndof, fphys.dim
     n = nn * ndof
     t_new = t + dt
+    if fphys.contact:  # explicit: the forces are held over the step as external loads
+        contact_f, stabilising_f, contact_s = contact.wall_forces(fphys, fmodel, fstate, dt=dt)
+        external = contact_f if external is None else external + contact_f
     d_diag, plastic = section_constants(fphys, fmodel)
     d_m = section_matrices(fphys, fstate, d_diag, plastic)
     mass = lumped_mass(fphys, fmodel, fstate.conn)
@@ -126,6 +129,8 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
     delta = delta_flat.reshape(nn, ndof)
     new, errors = _update(fphys, fmodel, fstate, delta, lam, g, iters, converged, mass, dead + lam * pattern,
                           d_diag, plastic, d_m, c_k, dt, lin_iters)
+    if fphys.contact:
+        new = contact.book(fstate, new, contact_s, contact_f, stabilising_f, delta, dt=dt, gamma=gamma)
     return new, errors | flag(~solved, ErrorBit.CG_NOT_CONVERGED)
 
 

@@ -37,6 +37,51 @@ class FramePhysics(eqx.Module):
     newton_fixed_iterations: bool = eqx.field(static=True)
     matrix_free: bool = eqx.field(static=True)
     krylov_max_iter: int = eqx.field(static=True)
+    contact: bool = eqx.field(static=True, default=False)
+    contact_stations: int = eqx.field(static=True, default=0)
+    contact_ring: int = eqx.field(static=True, default=0)
+    n_walls: int = eqx.field(static=True, default=0)
+    fracture: bool = eqx.field(static=True, default=False)
+
+
+class ContactModel(eqx.Module):
+    """Traced parameters of the contact model (paper §3(2)).
+
+    ``restitution`` e, ``friction`` μ, ``diameter`` of the contact particles (m),
+    ``stabilisation_steps`` (the stabilising force pushes a penetration p out at ≤ p / (this · Δt));
+    walls: ``wall_point`` (w, dim) and unit ``wall_normal`` (w, dim) of the half-planes; per element
+    the section's contact particles in local (y, z) coordinates ``ring`` (el, P, 2) (m), their unit
+    outward normals ``ring_normal`` (el, P, 2) and ``ring_mask`` (el, P) (False for padding).
+    """
+
+    restitution: Float[Array, ""]
+    friction: Float[Array, ""]
+    diameter: Float[Array, ""]
+    stabilisation_steps: Float[Array, ""]
+    wall_point: Float[Array, "w dim"]
+    wall_normal: Float[Array, "w dim"]
+    ring: Float[Array, "el p 2"]
+    ring_normal: Float[Array, "el p 2"]
+    ring_mask: Bool[Array, "el p"]
+
+
+class ContactState(eqx.Module):
+    """What the contact stage leaves in the state.
+
+    ``force`` (nodes, ndof): contact forces and moments the last step applied (N, N·m; held over the
+    step, so their work is force · Δ exactly); ``stabilising``: the part of ``force`` from the
+    stabilising term; ``work``, ``stabilisation_work``: their accumulated work (J; both are part of
+    ``FrameState.external_work``); ``pairs``: active particle–wall pairs of the last step;
+    ``min_gap``: the smallest surface gap to a wall at the start of the last step (m, < 0 when
+    penetrated).
+    """
+
+    force: Float[Array, "nodes ndof"]
+    stabilising: Float[Array, "nodes ndof"]
+    work: Float[Array, ""]
+    stabilisation_work: Float[Array, ""]
+    pairs: Int[Array, ""]
+    min_gap: Float[Array, ""]
 
 
 class FrameModel(eqx.Module):
@@ -84,6 +129,7 @@ class FrameModel(eqx.Module):
     rayleigh_stiffness: Float[Array, ""]
     newton_tol: Float[Array, ""]
     krylov_tol: Float[Array, ""]
+    contact: ContactModel | None = None
 
 
 class FrameState(eqx.Module):
@@ -112,6 +158,7 @@ class FrameState(eqx.Module):
             damping_dissipation − event_energy ≤ external_work.
         newton_iterations: iterations the last step took.
         linear_iterations: Krylov iterations the last step's linear solves took (0 when dense).
+        contact: the contact stage's forces and ledger (:class:`ContactState`), None without contact.
     """
 
     x: Float[Array, "nodes dim"]
@@ -137,3 +184,4 @@ class FrameState(eqx.Module):
     external_work: Float[Array, ""]
     newton_iterations: Int[Array, ""]
     linear_iterations: Int[Array, ""]
+    contact: ContactState | None = None

@@ -114,6 +114,40 @@ def _check_analysis(spec, dim, ndof, dt):
         raise ValueError(f"frame.initial_velocity: give one {ndof}-vector per node")
 
 
+def _check_contact(spec, dim):
+    c = spec.contact
+    if c is None:
+        return
+    if spec.analysis != "dynamic":
+        raise ValueError("frame.contact: contact applies to dynamic analyses only; set analysis='dynamic'")
+    if not (isinstance(c.restitution, (int, float)) and 0.0 <= c.restitution <= 1.0):
+        raise ValueError(f"frame.contact.restitution = {c.restitution!r}: must lie in [0, 1]")
+    if not (isinstance(c.friction, (int, float)) and math.isfinite(c.friction) and c.friction >= 0.0):
+        raise ValueError(f"frame.contact.friction = {c.friction!r}: must be a finite number ≥ 0")
+    if not _positive(c.particle_diameter):
+        raise ValueError(f"frame.contact.particle_diameter = {c.particle_diameter!r}: must be positive (m)")
+    if not (_positive(c.stabilisation_steps) and c.stabilisation_steps >= 1.0):
+        raise ValueError(f"frame.contact.stabilisation_steps = {c.stabilisation_steps!r}: must be ≥ 1 (steps)")
+    if not c.walls:
+        raise ValueError("frame.contact.walls: give at least one HalfPlane (member-member contact is not yet "
+                         "supported)")
+    for i, w in enumerate(c.walls):
+        if len(w.point) != dim or len(w.normal) != dim or not all(math.isfinite(v) for v in w.point + w.normal):
+            raise ValueError(f"frame.contact.walls[{i}]: give a point and a normal of {dim} finite coordinates")
+        normal = np.asarray(w.normal, float)
+        if np.linalg.norm(normal) <= 0:
+            raise ValueError(f"frame.contact.walls[{i}].normal is zero; give the wall's outward normal")
+        depth = (np.asarray(spec.nodes, float) - np.asarray(w.point, float)) @ (normal / np.linalg.norm(normal))
+        if np.any(depth < 0):
+            node = int(np.argmin(depth))
+            raise ValueError(f"frame.nodes[{node}] lies {-depth[node]:.3g} m behind frame.contact.walls[{i}] "
+                             "(overlapping bodies); move the frame or the wall")
+    for i, m in enumerate(spec.members):
+        if not isinstance(spec.sections[m.section], (sec.Rectangle, sec.Circle)):
+            raise ValueError(f"frame.members[{i}]: contact needs the real section shape; give it a Rectangle or "
+                             "Circle section")
+
+
 def check_spec(spec, *, dim: int, dt: float) -> None:
     """All static checks of the spec (before meshing)."""
     if dim not in (2, 3):
@@ -126,6 +160,7 @@ def check_spec(spec, *, dim: int, dt: float) -> None:
     _check_members(spec)
     _check_loads_supports(spec, ndof)
     _check_analysis(spec, dim, ndof, dt)
+    _check_contact(spec, dim)
 
 
 @eqx.filter_jit

@@ -1,13 +1,15 @@
-"""Library frame scenes (issue 3): a cantilever, a simple beam, a portal frame and the paper's
-two-story frame (Table 2). Each returns a :class:`jaxfsi.scene.Scene` whose ``frame`` is a
-:class:`jaxfsi.frame.FrameSpec`; all parameters are keyword-only, SI units."""
+"""Library frame scenes: a cantilever, a simple beam, a portal frame, the paper's two-story frame
+(Table 2), and free beams in contact with the floor (``beam_drop``, ``beam_slide``). Each returns
+a :class:`jaxfsi.scene.Scene` whose ``frame`` is a :class:`jaxfsi.frame.FrameSpec`; all
+parameters are keyword-only, SI units."""
 
 from __future__ import annotations
 
 import math
 
 from ..frame import spec as fs
-from ..frame.probes import HingeCount, LoadFactor, NodeDisplacement, Reaction
+from ..frame.probes import (CenterVelocity, ContactGap, ContactPairs, HingeCount, LoadFactor, NodeDisplacement,
+                            Reaction)
 from ..scene import Scene
 
 
@@ -175,3 +177,62 @@ def two_story_frame(*, dim=2, span=2.0, story=2.0, side=0.24, E=7.93e7, nu=0.4, 
     return _scene("two_story_frame", dim, frame, dt, duration,
                   (NodeDisplacement(name="roof_dx", node=2, component=0), HingeCount(name="hinges")),
                   params, dtype)
+
+
+def _free_beam(dim, *, length, depth, width, tilt, height, velocity, members, elements_per_member, E, nu,
+               sigma_y, rho, restitution, friction, particle_diameter, plasticity):
+    """A free straight beam along x (turned by ``tilt`` rad about z), its lowest surface point
+    ``height`` m above the floor y = 0, every node moving at ``velocity`` (vx, vy) m/s."""
+    c, s = math.cos(tilt), math.sin(tilt)
+    half = 0.5 * length
+    # lowest point of the section outline: an end's corner
+    y0 = height + half * abs(s) + 0.5 * depth * c
+    nodes = tuple(_point(dim, (-half + length * i / members) * c, y0 + (-half + length * i / members) * s)
+                  for i in range(members + 1))
+    vel = tuple(_vector(dim, fx=velocity[0], fy=velocity[1]) for _ in nodes)
+    floor = fs.HalfPlane(point=_point(dim, 0.0, 0.0), normal=_point(dim, 0.0, 1.0))
+    return fs.FrameSpec(
+        nodes=nodes, members=tuple(fs.Member(i, i + 1) for i in range(members)),
+        sections=(fs.Rectangle(b=width, d=depth),), materials=(fs.Material(E=E, nu=nu, sigma_y=sigma_y, rho=rho),),
+        analysis="dynamic", elements_per_member=elements_per_member, plasticity=plasticity, initial_velocity=vel,
+        contact=fs.Contact(walls=(floor,), restitution=restitution, friction=friction,
+                           particle_diameter=particle_diameter))
+
+
+def _contact_probes():
+    return (CenterVelocity(name="vx", component=0), CenterVelocity(name="vy", component=1),
+            ContactGap(name="min_gap"), ContactPairs(name="contact_pairs"))
+
+
+def beam_drop(*, dim=2, length=1.0, depth=0.1, width=0.1, tilt=0.0, height=0.002, speed=2.0, restitution=0.15,
+              friction=0.0, particle_diameter=0.02, members=1, elements_per_member=2, E=2.05e11, nu=0.3,
+              sigma_y=2.35e8, rho=7850.0, dt=5.0e-4, duration=0.02, plasticity=False, dtype="float64"):
+    """A free beam falling onto the floor y = 0 under gravity: flat (``tilt`` = 0) or turned by
+    ``tilt`` rad about z; its lowest surface point starts ``height`` m above the floor moving down
+    at ``speed`` m/s. Contact (paper §3(2)) with restitution ``restitution`` and friction
+    ``friction``. Probes: centre-of-mass velocity ``vx``, ``vy``, the smallest gap ``min_gap`` and
+    the active contact pairs. In 3D the beam lies in the x–y plane."""
+    frame = _free_beam(dim, length=length, depth=depth, width=width, tilt=tilt, height=height,
+                       velocity=(0.0, -speed), members=members, elements_per_member=elements_per_member, E=E,
+                       nu=nu, sigma_y=sigma_y, rho=rho, restitution=restitution, friction=friction,
+                       particle_diameter=particle_diameter, plasticity=plasticity)
+    params = dict(dim=dim, length=length, depth=depth, width=width, tilt=tilt, height=height, speed=speed,
+                  restitution=restitution, friction=friction, particle_diameter=particle_diameter, E=E, nu=nu,
+                  sigma_y=sigma_y, rho=rho)
+    return _scene("beam_drop", dim, frame, dt, duration, _contact_probes(), params, dtype)
+
+
+def beam_slide(*, dim=2, length=1.0, depth=0.1, width=0.1, speed=2.0, friction=0.3, restitution=0.15,
+               particle_diameter=0.02, members=1, elements_per_member=2, E=2.05e11, nu=0.3, sigma_y=2.35e8,
+               rho=7850.0, dt=5.0e-4, duration=0.3, plasticity=False, dtype="float64"):
+    """A free beam lying flat on the floor y = 0, launched along x at ``speed`` m/s under gravity;
+    Coulomb friction ``friction`` (paper eqs. (17)(18)) decelerates it at μ g until it stops
+    (at t = speed / (μ g)). Probes as :func:`beam_drop`. In 3D the beam lies in the x–y plane."""
+    frame = _free_beam(dim, length=length, depth=depth, width=width, tilt=0.0, height=0.0,
+                       velocity=(speed, 0.0), members=members, elements_per_member=elements_per_member, E=E,
+                       nu=nu, sigma_y=sigma_y, rho=rho, restitution=restitution, friction=friction,
+                       particle_diameter=particle_diameter, plasticity=plasticity)
+    params = dict(dim=dim, length=length, depth=depth, width=width, speed=speed, friction=friction,
+                  restitution=restitution, particle_diameter=particle_diameter, E=E, nu=nu, sigma_y=sigma_y,
+                  rho=rho)
+    return _scene("beam_slide", dim, frame, dt, duration, _contact_probes(), params, dtype)

@@ -1,0 +1,205 @@
+"""Particle-based contact of members against rigid walls (paper §3(2), eqs. (15)–(20)).
+
+Each element carries contact particles on its member surface: ``contact_stations`` stations along
+the element (centres of equal segments, spacing ≤ the particle diameter) times the section's ring of
+particles (:func:`ring_template`). A particle's outermost point lies on the real surface, so the
+surface gap to a wall is the distance of that point to the wall's plane.
+
+Choices where the paper is terse (DESIGN.md §4):
+
+* The relative velocity of (15) is the *predicted* velocity of the Newmark step,
+  ṽ = vₙ + (1 − γ) Δt aₙ. The contact force is held over the step and enters Newmark as an external
+  load, so its impulse reaches the velocity partly in this step (γ) and partly in the next
+  ((1 − γ), through aₙ₊₁); with ṽ the velocity after both is −e ṽ·n exactly for a rigid body, while
+  the start-of-step velocity vₙ leaves the body still approaching after the first step and a second
+  impulse follows (a rebound ≈ 30 % too fast at e = 0.15).
+* A pair is in contact when the step would close its gap, g + Δt min(ṽ·n, 0) < 0, so the impulse
+  acts before the surfaces cross (no tunnelling at |ṽ| Δt below the gap).
+* m_ab is the reduced mass of the two elements' shares; a wall's is infinite, so m_ab is the
+  element's mass ρ A L₀. With the division by the number of contact points (20) an element whose
+  contact points all approach at the same speed receives exactly the impulse −(1 + e) m ṽ·n.
+* The normal is the wall's (for a plane, (16) with n_b the wall normal and n_a the particle's is
+  only an approximation of it at tilted contact).
+* Stabilising force f^s (explicit form): a penetrated pair (gap g < 0) is pushed out so that its
+  normal velocity after the impulse reaches at least −g / (k Δt), k = ``stabilisation_steps``:
+  f^s = m_ab max(0, −g/(k Δt) − u⁺)/Δt, u⁺ the normal velocity after the impulse of (15). It adds
+  no energy to a rebound faster than the push-out speed; its work is booked in
+  ``ContactState.stabilisation_work``.
+* Friction (17)(18) with the predicted tangential velocity; the moment of every contact force is
+  transferred in full, (x_a − x_{i,a}) × f^c, not only its part about the element axis (19), so that
+  the contact force and moment balance exactly (a departure from the paper).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .spec import Circle, Rectangle
+from .types import ContactState
+
+
+def ring_template(section, diameter: float, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """The contact particles of one station around a section (host side): their outermost surface
+    points in local (y, z) coordinates (m) and unit outward normals, each (P, 2).
+
+    2D: the two faces y = ±d/2 (the member is a full-depth wall out of plane). 3D rectangle: each
+    side split into segments of length ≤ ``diameter``, a particle at each segment's centre; circle:
+    ⌈π D / diameter⌉ particles evenly round the perimeter."""
+    if isinstance(section, Rectangle):
+        hy, hz = 0.5 * section.d, 0.5 * section.b
+    elif isinstance(section, Circle):
+        hy = hz = 0.5 * section.diameter
+    else:
+        raise ValueError("frame.contact: contact needs the real section shape; give members a Rectangle or "
+                         "Circle section")
+    if dim == 2:
+        return np.array([[hy, 0.0], [-hy, 0.0]]), np.array([[1.0, 0.0], [-1.0, 0.0]])
+    if isinstance(section, Circle):
+        n = max(4, math.ceil(math.pi * 2 * hy / diameter))
+        phi = 2 * math.pi * (np.arange(n) + 0.5) / n
+        normal = np.stack([np.cos(phi), np.sin(phi)], 1)
+        return hy * normal, normal
+    pts, nrm = [], []
+    for axis, h_out, h_along in ((0, hy, hz), (1, hz, hy)):  # faces ±y (along z), then ±z (along y)
+        n = max(1, math.ceil(2 * h_along / diameter))
+        along = h_along * (-1.0 + (2 * np.arange(n) + 1) / n)
+        for sign in (1.0, -1.0):
+            p = np.zeros((n, 2))
+            p[:, axis], p[:, 1 - axis] = sign * h_out, along
+            q = np.zeros((n, 2))
+            q[:, axis] = sign
+            pts.append(p)
+            nrm.append(q)
+    return np.concatenate(pts), np.concatenate(nrm)
+
+
+def _section_axes(dim, x_e, rot_e, frame0):
+    """Current chord axis and section axes (e1, e2, e3) of one element, each (dim,): 2D e2 is the
+    chord turned +90°; 3D e2 from the mean of the nodal local-y axes (the corotational frame)."""
+    chord = x_e[1] - x_e[0]
+    e1 = chord / jnp.sqrt(jnp.dot(chord, chord))
+    if dim == 2:
+        return e1, jnp.array([-e1[1], e1[0]]), jnp.zeros(2, e1.dtype)
+    q = 0.5 * (rot_e[0] @ frame0[1] + rot_e[1] @ frame0[1])
+    e3 = jnp.cross(e1, q)
+    e3 = e3 / jnp.sqrt(jnp.dot(e3, e3))
+    return e1, jnp.cross(e3, e1), e3
+
+
+def _cross(dim, r, f):
+    """r × f: a scalar (z component) in 2D, a 3-vector in 3D."""
+    return r[..., 0] * f[..., 1] - r[..., 1] * f[..., 0] if dim == 2 else jnp.cross(r, f)
+
+
+def _spin(dim, w, r):
+    """ω × r for the angular velocity ``w`` (scalar in 2D)."""
+    return w[..., None] * jnp.stack([-r[..., 1], r[..., 0]], -1) if dim == 2 else jnp.cross(w, r)
+
+
+def _safe_norm(v):
+    """|v| with a finite gradient at v = 0 (double where)."""
+    sq = jnp.sum(v * v, -1)
+    ok = sq > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, sq, 1.0)), 0.0)
+
+
+def particle_kinematics(fphys, fmodel, fstate, v_pred):
+    """Positions, velocities and outward normals of every element's contact particles, and their
+    interpolation weights: x, v, n (el, S, P, dim), x_axis (el, S, dim), xi_weights (S, 2)."""
+    dim, n_s = fphys.dim, fphys.contact_stations
+    cm = fmodel.contact
+    xi = -1.0 + (2.0 * jnp.arange(n_s, dtype=fstate.x.dtype) + 1.0) / n_s
+    w = jnp.stack([0.5 * (1.0 - xi), 0.5 * (1.0 + xi)], 1)  # linear shape functions N_A, N_B
+
+    def one(x_e, rot_e, v_e, frame0, ring, ring_n):
+        _, e2, e3 = _section_axes(dim, x_e, rot_e, frame0)
+        axes = jnp.stack([e2, e3])  # (2, dim): local y, z in space
+        x_axis = w @ x_e  # (S, dim)
+        offset = ring @ axes  # (P, dim)
+        x = x_axis[:, None, :] + offset[None]
+        v_axis = w @ v_e[:, :dim]
+        omega = w @ v_e[:, dim:] if dim == 3 else w @ v_e[:, 2]
+        v = v_axis[:, None, :] + _spin(dim, omega[:, None] if dim == 2 else omega[:, None, :], offset[None])
+        n = jnp.broadcast_to(ring_n @ axes, x.shape)
+        return x, v, n, x_axis
+
+    x, v, n, x_axis = jax.vmap(one)(fstate.x[fstate.conn], fstate.rot[fstate.conn], v_pred[fstate.conn],
+                                    fmodel.frame0, cm.ring, cm.ring_normal)
+    return x, v, n, x_axis, w
+
+
+def wall_forces(fphys, fmodel, fstate, *, dt) -> tuple[Float[Array, "nodes ndof"], Float[Array, "nodes ndof"],
+                                                       ContactState]:
+    """Contact forces of the walls on the frame for the step from t to t + Δt (eqs. (15), (17),
+    (18), (20)) as nodal forces and moments (N, N·m): (total, stabilising part, contact state with
+    the pair count and the smallest gap; its work fields are left for :func:`book`)."""
+    dim, ndof = fphys.dim, fphys.ndof
+    cm, m = fmodel.contact, fmodel
+    dtype = fstate.x.dtype
+    v_pred = fstate.v + (1.0 - m.newmark_gamma) * dt * fstate.a  # Newmark predictor (see module doc)
+    x, v, _, x_axis, w = particle_kinematics(fphys, fmodel, fstate, v_pred)
+    real = m.mask[:, None, None] & cm.ring_mask[:, None, :]  # (el, 1, P), broadcast over stations
+    real = jnp.broadcast_to(real, x.shape[:3])
+    mass = (m.rho * m.A * m.L0 * m.mask)[:, None, None, None]  # element share; the wall's is infinite
+    e, mu, k_s = cm.restitution, cm.friction, cm.stabilisation_steps
+
+    nrm = cm.wall_normal  # (W, dim)
+    gap = jnp.einsum("espd,wd->espw", x, nrm) - jnp.einsum("wd,wd->w", cm.wall_point, nrm)
+    u = jnp.einsum("espd,wd->espw", v, nrm)
+    active = real[..., None] & (gap + dt * jnp.minimum(u, 0.0) < 0.0)
+    approaching = active & (u < 0.0)
+    impulse = jnp.where(approaching, -(1.0 + e) * mass * u / dt, 0.0)  # (15)
+    u_after = jnp.where(u < 0.0, -e * u, u)
+    pen = jnp.maximum(-gap, 0.0)
+    stab = jnp.where(active & (pen > 0.0), mass * jnp.maximum(pen / (k_s * dt) - u_after, 0.0) / dt, 0.0)
+    f_n = impulse + stab
+    v_t = v[..., None, :] - u[..., None] * nrm  # (el, S, P, W, dim)
+    speed_t = _safe_norm(v_t)
+    t_dir = -v_t / jnp.where(speed_t > 0, speed_t, 1.0)[..., None]  # (18)
+    f_t = jnp.where(active, jnp.minimum(mu * f_n, (1.0 + e) * mass * speed_t / dt), 0.0)  # (17)
+    count = jnp.sum(active, axis=(1, 2))  # (el, W): N_ab of (20), per element and wall
+    share = 1.0 / jnp.maximum(count, 1).astype(dtype)
+    f_total = jnp.einsum("espw,wd,ew->espd", f_n, nrm, share) + jnp.einsum("espw,espwd,ew->espd", f_t, t_dir, share)
+    f_stab = jnp.einsum("espw,wd,ew->espd", stab, nrm, share)
+
+    def to_nodes(f):  # (20) with the full moment (x_a − x_{i,a}) × f
+        arm = x - x_axis[:, :, None, :]
+        moment = _cross(dim, arm, f)
+        per_station = jnp.concatenate([jnp.sum(f, 2), jnp.sum(moment, 2)[..., None] if dim == 2
+                                       else jnp.sum(moment, 2)], -1)  # (el, S, ndof)
+        ends = jnp.einsum("sk,esd->ekd", w, per_station)  # (el, 2, ndof)
+        return jnp.zeros((fphys.n_nodes, ndof), dtype).at[fstate.conn].add(ends)
+
+    big = jnp.asarray(jnp.finfo(dtype).max, dtype)
+    state = ContactState(
+        force=jnp.zeros((fphys.n_nodes, ndof), dtype), stabilising=jnp.zeros((fphys.n_nodes, ndof), dtype),
+        work=jnp.zeros((), dtype), stabilisation_work=jnp.zeros((), dtype), pairs=jnp.sum(active).astype(jnp.int32),
+        min_gap=jnp.min(jnp.where(real[..., None], gap, big)))
+    return to_nodes(f_total), to_nodes(f_stab), state
+
+
+def book(fstate_old, new, contact: ContactState, force, stabilising, delta, *, dt, gamma):
+    """The state after the step with the contact's work booked.
+
+    Newmark-β imposes a step's loads at its end, M aₙ₊₁ = fₙ₊₁ + …, and the velocity takes a load
+    partly in its own step (γ Δt aₙ₊₁) and partly in the next ((1 − γ) Δt aₙ₊₁). An impulse held for
+    one step therefore keeps accelerating the body in the step after it. The work that matches the
+    kinetic energy Newmark gives a rigid body is Δt v̄ · [(1 − γ) fₙ + γ fₙ₊₁] per step, v̄ the mean
+    velocity of the step; it is booked for the contact (and its stabilising part) and replaces the
+    trapezoid ½ (fₙ + fₙ₊₁)·Δ that ``external_work`` gave the contact force as an external load."""
+    old = fstate_old.contact
+    v_mid = 0.5 * (fstate_old.v + new.v)
+    power = lambda f_old, f_new: dt * jnp.sum(v_mid * ((1.0 - gamma) * f_old + gamma * f_new))  # noqa: E731
+    work = power(old.force, force)
+    ledger = contact.__class__(
+        force=force, stabilising=stabilising, work=old.work + work,
+        stabilisation_work=old.stabilisation_work + power(old.stabilising, stabilising), pairs=contact.pairs,
+        min_gap=contact.min_gap)
+    trapezoid = jnp.sum(0.5 * (force + old.force) * delta)
+    return dataclasses.replace(new, external_work=new.external_work - trapezoid + work, contact=ledger)

@@ -1,0 +1,148 @@
+"""Member contact against the floor (paper §3(2), eqs. (15)–(20)): static switch, restitution,
+rotation of a tilted drop, Coulomb friction and the energy ledger (float64).
+
+All 2D cases share one compiled program (same shapes, 400 steps of Δt = 5e-4 s; e, μ and the
+initial state are traced)."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+
+from jaxfsi.frame import build_frame, contact, frame_step, run_frame
+from jaxfsi.frame import spec as fs
+from jaxfsi.frame.assembly import lumped_mass
+from jaxfsi.scenes import frames as sf
+
+N_STEPS = 400
+G = 9.81
+
+
+def _run(scene, n_steps=N_STEPS):
+    ph, mo, st = build_frame(scene.frame, dim=scene.dim, dtype=scene.dtype, dt=scene.dt, gravity=scene.gravity)
+    _, hist, err = run_frame(ph, mo, st, n_steps, dt=scene.dt, gravity=scene.gravity)
+    return ph, mo, st, hist, int(err)
+
+
+def _com_velocity(ph, mo, st, hist, k):
+    m = np.asarray(lumped_mass(ph, mo, st.conn))[:, k]
+    return np.asarray(hist.v[:, :, k]) @ m / m.sum()
+
+
+def _rebound(vy, pairs):
+    """(impact speed, rebound speed): the centre-of-mass speed of the last step before the first
+    contact and of the first step after it that has no contact and moves up."""
+    first = int(np.argmax(pairs > 0))
+    after = first + int(np.argmax((pairs[first:] == 0) & (vy[first:] > 0)))
+    return -vy[first - 1], vy[after]
+
+
+def test_no_contact_is_not_traced(monkeypatch):
+    """A frame without a contact model never traces the contact stage; one with it does."""
+    def boom(*a, **k):
+        raise AssertionError("contact stage traced")
+
+    monkeypatch.setattr(contact, "wall_forces", boom)
+    plain = sf.cantilever(case="free_vibration")
+    ph, mo, st = build_frame(plain.frame, dim=2, dtype="float64", dt=plain.dt, gravity=(0.0, -9.81))
+    assert not ph.contact and not ph.fracture and mo.contact is None and st.contact is None
+    jax.jit(lambda m, s: frame_step(ph, m, s, t=0.0, dt=plain.dt, gravity=jax.numpy.array([0.0, -9.81])))(mo, st)
+    drop = sf.beam_drop()
+    ph, mo, st = build_frame(drop.frame, dim=2, dtype="float64", dt=drop.dt, gravity=drop.gravity)
+    assert ph.contact
+    with pytest.raises(AssertionError, match="contact stage traced"):
+        jax.jit(lambda m, s: frame_step(ph, m, s, t=0.0, dt=drop.dt, gravity=jax.numpy.array([0.0, -9.81])))(mo, st)
+
+
+@pytest.mark.parametrize("e", [0.15, 0.8])
+def test_flat_drop_rebounds_at_e(e):
+    """A beam dropped flat at 2 m/s rebounds at e v₀: measured 0.1456 / 0.7958 of the impact speed
+    at e = 0.15 / 0.8 (the rest is gravity over the two steps the impulse takes in Newmark:
+    (1 + γ) g Δt = 0.009 m/s). The ledger balances: kinetic + elastic − initial kinetic equals the
+    work of gravity and contact to 2.5e-4 of the initial kinetic energy (the rest: gravity's
+    trapezoid work against Newmark's γ-weighted velocity); no particle penetrates beyond 10 % of
+    its diameter."""
+    scene = sf.beam_drop(restitution=e)
+    ph, mo, st, hist, err = _run(scene)
+    assert err == 0
+    vy = _com_velocity(ph, mo, st, hist, 1)
+    v_in, v_out = _rebound(vy, np.asarray(hist.contact.pairs))
+    assert v_in == pytest.approx(2.0, rel=0.01)
+    assert v_out / v_in == pytest.approx(e, rel=0.05)
+    k0 = float(st.kinetic)
+    ledger = np.asarray(hist.kinetic) + np.asarray(hist.elastic) - k0 - np.asarray(hist.external_work)
+    assert np.max(np.abs(ledger)) < 1e-3 * k0
+    assert float(np.min(hist.contact.min_gap)) > -0.1 * scene.params["particle_diameter"]
+
+
+def test_flat_drop_3d():
+    """The 3D drop (a 0.1 m square section, 20 particles round it) rebounds as the 2D one."""
+    scene = sf.beam_drop(dim=3, restitution=0.15, duration=0.01)
+    ph, mo, st, hist, err = _run(scene, n_steps=20)
+    assert err == 0
+    vy = _com_velocity(ph, mo, st, hist, 1)
+    v_in, v_out = _rebound(vy, np.asarray(hist.contact.pairs))
+    assert v_out / v_in == pytest.approx(0.15, rel=0.05)
+    assert np.max(np.abs(np.asarray(hist.v[:, :, [0, 2, 3, 4, 5]]))) < 1e-9  # straight down, no spin
+
+
+def test_tilted_drop_rotates_down_onto_its_high_end():
+    """Tilted by 0.2 rad (left end low), the beam's left end lands first: the floor's push there
+    turns it clockwise (ω_z < 0), and its centre of mass slows down."""
+    scene = sf.beam_drop(tilt=0.2)
+    ph, mo, st, hist, err = _run(scene)
+    assert err == 0
+    pairs = np.asarray(hist.contact.pairs)
+    first = int(np.argmax(pairs > 0))
+    m = np.asarray(lumped_mass(ph, mo, st.conn))
+    x, v = np.asarray(hist.x), np.asarray(hist.v)
+    arm = x - (m[:, :2] * x).sum(1, keepdims=True) / m[:, :2].sum(0)
+    spin = np.sum(m[:, 0] * (arm[..., 0] * v[..., 1] - arm[..., 1] * v[..., 0]) + m[:, 2] * v[..., 2], 1)
+    # about the centre of mass: none before the impact, clockwise after it, of the order of the
+    # impulse's moment (≈ m v₀ L/2 for an impulse that stops the end)
+    scale = m[:, 0].sum() * 2.0 * 0.5
+    assert np.all(np.abs(spin[:first]) < 1e-9 * scale)
+    assert np.all(spin[first + 1:first + 20] < -0.1 * scale)
+    vy = _com_velocity(ph, mo, st, hist, 1)
+    assert vy[first + 2] > 0.7 * vy[first - 1]  # slower (less negative)
+    assert np.min(np.asarray(hist.contact.min_gap)[first:]) > -0.1 * scene.params["particle_diameter"]
+
+
+def test_slide_decelerates_at_mu_g():
+    """A beam launched along the floor at 1 m/s with μ = 0.3 decelerates at μ g: the slope of its
+    velocity over 0.19 s is μ g to 3 % (measured 4e-5); it rests on the floor, penetrating by at
+    most 0.13 % of the particle diameter; mechanical energy only decreases, beyond the stabilising
+    force's (booked) work."""
+    mu = 0.3
+    scene = sf.beam_slide(speed=1.0, friction=mu)
+    ph, mo, st, hist, err = _run(scene)
+    assert err == 0
+    vx = _com_velocity(ph, mo, st, hist, 0)
+    t = scene.dt * np.arange(1, N_STEPS + 1)
+    slope = np.polyfit(t[20:], vx[20:], 1)[0]
+    assert -slope == pytest.approx(mu * G, rel=0.03)
+    assert float(np.min(hist.contact.min_gap)) > -0.1 * scene.params["particle_diameter"]
+    m = np.asarray(lumped_mass(ph, mo, st.conn))[:, 1]
+    potential = G * (np.asarray(hist.x[:, :, 1]) - np.asarray(st.x[:, 1])) @ m
+    mech = np.asarray(hist.kinetic) + np.asarray(hist.elastic) + potential
+    assert np.all(np.diff(mech - np.asarray(hist.contact.stabilisation_work)) < 1e-9 * float(st.kinetic))
+
+
+def test_contact_input_errors():
+    """Bad contact input: a ValueError naming the field."""
+    good = sf.beam_drop().frame
+
+    def build(frame):
+        build_frame(frame, dim=2, dtype="float64", dt=5e-4, gravity=(0.0, -9.81))
+
+    with pytest.raises(ValueError, match="restitution"):
+        build(dataclasses.replace(good, contact=dataclasses.replace(good.contact, restitution=1.5)))
+    with pytest.raises(ValueError, match="behind frame.contact.walls"):
+        wall = fs.HalfPlane(point=(0.0, 1.0), normal=(0.0, 1.0))
+        build(dataclasses.replace(good, contact=dataclasses.replace(good.contact, walls=(wall,))))
+    general = fs.GeneralSection(A=0.01, Iy=1e-5, Iz=1e-5, J=2e-5, kappa=5 / 6, Zy=2e-4, Zz=2e-4, Zt=2e-4)
+    with pytest.raises(ValueError, match="Rectangle or Circle"):
+        build(dataclasses.replace(good, sections=(general,)))
+    with pytest.raises(ValueError, match="dynamic"):
+        build(dataclasses.replace(good, analysis="static"))
