@@ -4,6 +4,16 @@ A small capped CG (DESIGN.md §3.3): it reports its iteration count and final re
 which neither ``jax.scipy.sparse.linalg.cg`` nor a float32 solve give reliably (§9), and it sits
 under ``lax.custom_linear_solve`` so that reverse-mode gradients come from a second (transposed)
 solve instead of differentiating through the ``while_loop``.
+
+``custom_linear_solve`` calls the one solve for three systems: the primal A x = b, the tangent
+system of forward mode and the transposed (cotangent) system of reverse mode, whose right-hand
+sides have nothing to do with b in scale or shape. A warm start from the previous pressure x₀ fits
+only the first: started from x₀, a cotangent solve must first cancel A x₀, which it cannot do to
+tol ‖rhs‖ within the cap. So every solve starts from c x₀ with the Galerkin scalar
+c = ⟨rhs, x₀⟩ / ⟨x₀, A x₀⟩, the point of the line through x₀ closest to A⁻¹ rhs in the A-norm:
+c ≈ 1 for the primal (the warm start kept), and for any other right-hand side a start never
+farther from the solution in the A-norm than zero. It is linear in rhs, as a transposable solve
+must be, and costs no matvec beyond the one that r₀ needed anyway (A x₀ is shared).
 """
 
 from __future__ import annotations
@@ -19,7 +29,8 @@ def solve(matvec, b, *, x0, precondition, tol, maxiter: int):
     Args:
         matvec: x ↦ A x (float64 in, float64 out).
         b: right-hand side.
-        x0: initial guess (warm start from the previous pressure).
+        x0: warm start (the previous pressure), scaled per right-hand side as the module says;
+            no gradient flows through it.
         precondition: r ↦ M⁻¹ r, symmetric positive definite (Jacobi, or
             :class:`jaxfsi.sph.coarse.TwoLevel`).
         tol: stop when ‖r‖ ≤ tol ‖b‖ (plus a tiny absolute floor, since Dirichlet rows make b
@@ -28,12 +39,19 @@ def solve(matvec, b, *, x0, precondition, tol, maxiter: int):
     Returns:
         x, iterations, relative residual ‖b − A x‖ / ‖b‖.
     """
+    guess = jax.lax.stop_gradient(x0)
+
     def cg_loop(mv, rhs):
         b_norm = jnp.linalg.norm(rhs)
         threshold = tol * b_norm + 1e-30
-        r0 = rhs - mv(x0)
+        a_guess = mv(guess)
+        curvature = jnp.vdot(guess, a_guess)
+        # c = 0 when x₀ = 0 (the first step) or A x₀ vanishes: a cold start
+        c = jnp.where(curvature > 0, jnp.vdot(rhs, guess) / jnp.where(curvature > 0, curvature, 1.0), 0.0)
+        start = c * guess
+        r0 = rhs - c * a_guess
         z0 = precondition(r0)
-        init = (x0, r0, z0, jnp.vdot(r0, z0), jnp.vdot(r0, r0), jnp.int32(0))
+        init = (start, r0, z0, jnp.vdot(r0, z0), jnp.vdot(r0, r0), jnp.int32(0))
 
         def cond(c):
             *_, rr, k = c
