@@ -85,10 +85,10 @@ def _loads(spec, ndof):
 
 def _contact(spec, dim, member_of, L0, n_el, dtype):
     """The contact model's traced part and its static counts (stations per element, particles per
-    station), or (None, 0, 0) without contact."""
+    station, candidate pairs, region stations), or (None, 0, 0, 0, 0) without contact."""
     c = spec.contact
     if c is None:
-        return None, 0, 0
+        return None, 0, 0, 0, 0
     d = float(c.particle_diameter)
     rings = [ring_template(spec.sections[spec.members[m].section], d, dim) for m in member_of]
     n_p = max(r[0].shape[0] for r in rings)
@@ -104,7 +104,13 @@ def _contact(spec, dim, member_of, L0, n_el, dtype):
         restitution=a(c.restitution), friction=a(c.friction), diameter=a(d),
         stabilisation_steps=a(c.stabilisation_steps), wall_point=a(point), wall_normal=a(normal),
         ring=a(pts), ring_normal=a(nrm), ring_mask=jnp.asarray(ok))
-    return model, max(1, math.ceil(float(np.max(L0)) / d - 1e-9)), n_p
+    pairs = region = 0
+    if c.members:
+        pairs = c.pair_capacity or 4 * n_el
+        # stations reaching from the closest point past both sections' surfaces
+        reach = 2.0 * max(float(np.max(np.linalg.norm(r[0], axis=1))) for r in rings) + d
+        region = 2 * math.ceil(reach / d) + 1
+    return model, max(1, math.ceil(float(np.max(L0)) / d - 1e-9)), n_p, pairs, region
 
 
 def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
@@ -134,7 +140,7 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
     hist = spec.control.history if spec.control is not None and spec.control.history else None
     ctrl = hist if hist else ((0.0, 1e30), (0.0, 1e30))  # the identity u = t for t ≥ 0
     f = lambda a: jnp.asarray(_pad(np.asarray(a, float), n_el), dtype)  # noqa: E731
-    contact, stations, ring = _contact(spec, dim, _pad(member_of, n_el), L0, n_el, dtype)
+    contact, stations, ring, pairs, region = _contact(spec, dim, _pad(member_of, n_el), L0, n_el, dtype)
     model = FrameModel(
         E=f(E), G=f(E / (2.0 * (1.0 + nu))), sigma_y=f([mats[i].sigma_y for i in mat_of]),
         rho=f([mats[i].rho for i in mat_of]), **{k: f(v) for k, v in props.items()}, L0=f(L0),
@@ -164,7 +170,8 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
         matrix_free=spec.linear_solver == "matrix_free" or (
             spec.linear_solver == "auto" and n_el > spec.matrix_free_above),
         krylov_max_iter=int(spec.krylov_max_iter), contact=contact is not None, contact_stations=stations,
-        contact_ring=ring, n_walls=len(spec.contact.walls) if contact is not None else 0)
+        contact_ring=ring, n_walls=len(spec.contact.walls) if contact is not None else 0, contact_pairs=pairs,
+        contact_region=region)
     state = initial_state(phys, model, spec, _pad(conn, n_el), X.shape[0], dtype, gravity)
     if not phys.dynamic:
         check_mechanism(phys, model, state, n_user=len(spec.nodes), names=DOF_NAMES[dim])

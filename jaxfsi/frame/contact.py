@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..errors import ErrorBit, flag
 from .spec import Circle, Rectangle
 from .types import ContactState
 
@@ -109,41 +110,76 @@ def _safe_norm(v):
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, sq, 1.0)), 0.0)
 
 
-def particle_kinematics(fphys, fmodel, fstate, v_pred):
-    """Positions, velocities and outward normals of every element's contact particles, and their
-    interpolation weights: x, v, n (el, S, P, dim), x_axis (el, S, dim), xi_weights (S, 2)."""
-    dim, n_s = fphys.dim, fphys.contact_stations
-    cm = fmodel.contact
-    xi = -1.0 + (2.0 * jnp.arange(n_s, dtype=fstate.x.dtype) + 1.0) / n_s
-    w = jnp.stack([0.5 * (1.0 - xi), 0.5 * (1.0 + xi)], 1)  # linear shape functions N_A, N_B
-
-    def one(x_e, rot_e, v_e, frame0, ring, ring_n):
-        _, e2, e3 = _section_axes(dim, x_e, rot_e, frame0)
-        axes = jnp.stack([e2, e3])  # (2, dim): local y, z in space
-        x_axis = w @ x_e  # (S, dim)
-        offset = ring @ axes  # (P, dim)
-        x = x_axis[:, None, :] + offset[None]
-        v_axis = w @ v_e[:, :dim]
-        omega = w @ v_e[:, dim:] if dim == 3 else w @ v_e[:, 2]
-        v = v_axis[:, None, :] + _spin(dim, omega[:, None] if dim == 2 else omega[:, None, :], offset[None])
-        n = jnp.broadcast_to(ring_n @ axes, x.shape)
-        return x, v, n, x_axis
-
-    x, v, n, x_axis = jax.vmap(one)(fstate.x[fstate.conn], fstate.rot[fstate.conn], v_pred[fstate.conn],
-                                    fmodel.frame0, cm.ring, cm.ring_normal)
-    return x, v, n, x_axis, w
+def element_particles(dim, x_e, rot_e, v_e, frame0, ring, ring_n, w):
+    """One element's contact particles at stations of shape-function weights ``w`` (S, 2): outermost
+    surface points x, velocities v, outward normals n (S, P, dim) and the stations' points on the
+    axis (S, dim); ``v_e`` (2, ndof) are the end nodes' (predicted) velocities."""
+    _, e2, e3 = _section_axes(dim, x_e, rot_e, frame0)
+    axes = jnp.stack([e2, e3])  # (2, dim): local y, z in space
+    x_axis = w @ x_e
+    offset = ring @ axes  # (P, dim)
+    x = x_axis[:, None, :] + offset[None]
+    omega = w @ v_e[:, 2] if dim == 2 else w @ v_e[:, 3:]
+    spin = _spin(dim, omega[:, None] if dim == 2 else omega[:, None, :], offset[None])
+    v = (w @ v_e[:, :dim])[:, None, :] + spin
+    return x, v, jnp.broadcast_to(ring_n @ axes, x.shape), x_axis
 
 
-def wall_forces(fphys, fmodel, fstate, *, dt) -> tuple[Float[Array, "nodes ndof"], Float[Array, "nodes ndof"],
-                                                       ContactState]:
+def predicted_velocity(fmodel, fstate, dt):
+    """The Newmark predictor ṽ = vₙ + (1 − γ) Δt aₙ of every node (see the module docstring)."""
+    return fstate.v + (1.0 - fmodel.newmark_gamma) * dt * fstate.a
+
+
+def to_nodes(dim, f, arm, w):
+    """Forces ``f`` (…, S, P, dim) at particles with arms ``arm`` from their axis points, to the
+    element's two end nodes by the shape-function weights ``w`` (…, S, 2) (eq. (20), with the full
+    moment arm × f): (…, 2, ndof)."""
+    moment = _cross(dim, arm, f)
+    moment = jnp.sum(moment, -1)[..., None] if dim == 2 else jnp.sum(moment, -2)
+    per_station = jnp.concatenate([jnp.sum(f, -2), moment], -1)  # (…, S, ndof)
+    return jnp.einsum("...sk,...sd->...kd", w, per_station)
+
+
+def forces(fphys, fmodel, fstate, *, dt):
+    """All contact forces on the frame for the step from t to t + Δt, as nodal forces and moments
+    (N, N·m): (total, stabilising part, contact state with the pair count and the smallest wall
+    gap (its work fields are left for :func:`book`), error bits). Walls and member–member contact
+    are traced only where the scene has them."""
+    from . import broadphase, member_contact  # they build on this module's particles
+
+    dtype = fstate.x.dtype
+    v_pred = predicted_velocity(fmodel, fstate, dt)
+    zero = jnp.zeros((fphys.n_nodes, fphys.ndof), dtype)
+    total, stab, pairs, min_gap, errors = zero, zero, jnp.int32(0), jnp.asarray(jnp.inf, dtype), jnp.int32(0)
+    if fphys.n_walls:
+        total, stab, pairs, min_gap = wall_forces(fphys, fmodel, fstate, v_pred, dt=dt)
+    if fphys.contact_pairs:
+        cm = fmodel.contact
+        reach = jnp.max(_safe_norm(cm.ring), axis=1) + 0.5 * cm.diameter
+        travel = 2.0 * dt * _safe_norm(v_pred[:, : fphys.dim])  # margin for the step's acceleration
+        cand, valid, count = broadphase.candidate_pairs(fstate.x, fstate.conn, fmodel.mask, reach, travel,
+                                                        fphys.contact_pairs)
+        f_m, s_m, n_m = member_contact.member_forces(fphys, fmodel, fstate, v_pred, cand, valid, dt=dt)
+        total, stab, pairs = total + f_m, stab + s_m, pairs + n_m
+        errors = flag(count > fphys.contact_pairs, ErrorBit.CONTACT_OVERFLOW)
+    state = ContactState(force=zero, stabilising=zero, work=jnp.zeros((), dtype),
+                         stabilisation_work=jnp.zeros((), dtype), pairs=pairs, min_gap=min_gap)
+    return total, stab, state, errors
+
+
+def wall_forces(fphys, fmodel, fstate, v_pred, *, dt):
     """Contact forces of the walls on the frame for the step from t to t + Δt (eqs. (15), (17),
-    (18), (20)) as nodal forces and moments (N, N·m): (total, stabilising part, contact state with
-    the pair count and the smallest gap; its work fields are left for :func:`book`)."""
+    (18), (20)) from the predicted nodal velocities ``v_pred``, as nodal forces and moments (N, N·m):
+    (total, stabilising part, active pairs, smallest gap (m))."""
     dim, ndof = fphys.dim, fphys.ndof
     cm, m = fmodel.contact, fmodel
     dtype = fstate.x.dtype
-    v_pred = fstate.v + (1.0 - m.newmark_gamma) * dt * fstate.a  # Newmark predictor (see module doc)
-    x, v, _, x_axis, w = particle_kinematics(fphys, fmodel, fstate, v_pred)
+    n_s = fphys.contact_stations
+    xi = -1.0 + (2.0 * jnp.arange(n_s, dtype=dtype) + 1.0) / n_s
+    w = jnp.stack([0.5 * (1.0 - xi), 0.5 * (1.0 + xi)], 1)  # linear shape functions N_A, N_B
+    x, v, _, x_axis = jax.vmap(element_particles, (None, 0, 0, 0, 0, 0, 0, None))(
+        dim, fstate.x[fstate.conn], fstate.rot[fstate.conn], v_pred[fstate.conn], m.frame0, cm.ring,
+        cm.ring_normal, w)
     real = m.mask[:, None, None] & cm.ring_mask[:, None, :]  # (el, 1, P), broadcast over stations
     real = jnp.broadcast_to(real, x.shape[:3])
     mass = (m.rho * m.A * m.L0 * m.mask)[:, None, None, None]  # element share; the wall's is infinite
@@ -153,35 +189,39 @@ def wall_forces(fphys, fmodel, fstate, *, dt) -> tuple[Float[Array, "nodes ndof"
     gap = jnp.einsum("espd,wd->espw", x, nrm) - jnp.einsum("wd,wd->w", cm.wall_point, nrm)
     u = jnp.einsum("espd,wd->espw", v, nrm)
     active = real[..., None] & (gap + dt * jnp.minimum(u, 0.0) < 0.0)
-    approaching = active & (u < 0.0)
-    impulse = jnp.where(approaching, -(1.0 + e) * mass * u / dt, 0.0)  # (15)
+    f_n, stab = normal_force(u, gap, active, mass, e, k_s, dt)
+    v_t = v[..., None, :] - u[..., None] * nrm  # (el, S, P, W, dim)
+    f_t = friction_force(v_t, f_n, active, mass, e, mu, dt)
+    count = jnp.sum(active, axis=(1, 2))  # (el, W): N_ab of (20), per element and wall
+    share = 1.0 / jnp.maximum(count, 1).astype(dtype)
+    f_total = jnp.einsum("espw,wd,ew->espd", f_n, nrm, share) + jnp.einsum("espwd,ew->espd", f_t, share)
+    f_stab = jnp.einsum("espw,wd,ew->espd", stab, nrm, share)
+    arm = x - x_axis[:, :, None, :]
+    nodal = lambda f: jnp.zeros((fphys.n_nodes, ndof), dtype).at[fstate.conn].add(  # noqa: E731
+        to_nodes(dim, f, arm, jnp.broadcast_to(w, (x.shape[0],) + w.shape)))
+    min_gap = jnp.min(jnp.where(real[..., None], gap, jnp.inf))
+    return nodal(f_total), nodal(f_stab), jnp.sum(active).astype(jnp.int32), min_gap
+
+
+def normal_force(u, gap, active, mass, e, k_s, dt):
+    """Normal force of active pairs (N, along n, on particle a): the impulse of (15) that turns the
+    predicted normal velocity u < 0 into −e u, plus the stabilising force f^s that raises the
+    post-impact normal velocity of a penetrated pair (gap < 0) to the push-out speed
+    −gap/(k_s Δt). Returns (total, stabilising part)."""
+    impulse = jnp.where(active & (u < 0.0), -(1.0 + e) * mass * u / dt, 0.0)
     u_after = jnp.where(u < 0.0, -e * u, u)
     pen = jnp.maximum(-gap, 0.0)
     stab = jnp.where(active & (pen > 0.0), mass * jnp.maximum(pen / (k_s * dt) - u_after, 0.0) / dt, 0.0)
-    f_n = impulse + stab
-    v_t = v[..., None, :] - u[..., None] * nrm  # (el, S, P, W, dim)
-    speed_t = _safe_norm(v_t)
-    t_dir = -v_t / jnp.where(speed_t > 0, speed_t, 1.0)[..., None]  # (18)
-    f_t = jnp.where(active, jnp.minimum(mu * f_n, (1.0 + e) * mass * speed_t / dt), 0.0)  # (17)
-    count = jnp.sum(active, axis=(1, 2))  # (el, W): N_ab of (20), per element and wall
-    share = 1.0 / jnp.maximum(count, 1).astype(dtype)
-    f_total = jnp.einsum("espw,wd,ew->espd", f_n, nrm, share) + jnp.einsum("espw,espwd,ew->espd", f_t, t_dir, share)
-    f_stab = jnp.einsum("espw,wd,ew->espd", stab, nrm, share)
+    return impulse + stab, stab
 
-    def to_nodes(f):  # (20) with the full moment (x_a − x_{i,a}) × f
-        arm = x - x_axis[:, :, None, :]
-        moment = _cross(dim, arm, f)
-        per_station = jnp.concatenate([jnp.sum(f, 2), jnp.sum(moment, 2)[..., None] if dim == 2
-                                       else jnp.sum(moment, 2)], -1)  # (el, S, ndof)
-        ends = jnp.einsum("sk,esd->ekd", w, per_station)  # (el, 2, ndof)
-        return jnp.zeros((fphys.n_nodes, ndof), dtype).at[fstate.conn].add(ends)
 
-    big = jnp.asarray(jnp.finfo(dtype).max, dtype)
-    state = ContactState(
-        force=jnp.zeros((fphys.n_nodes, ndof), dtype), stabilising=jnp.zeros((fphys.n_nodes, ndof), dtype),
-        work=jnp.zeros((), dtype), stabilisation_work=jnp.zeros((), dtype), pairs=jnp.sum(active).astype(jnp.int32),
-        min_gap=jnp.min(jnp.where(real[..., None], gap, big)))
-    return to_nodes(f_total), to_nodes(f_stab), state
+def friction_force(v_t, f_n, active, mass, e, mu, dt):
+    """Coulomb friction (17)(18) from the predicted tangential velocity ``v_t`` (…, dim):
+    min(μ |fⁿ|, (1 + e) m |v_t| / Δt) against the slip."""
+    speed = _safe_norm(v_t)
+    t_dir = -v_t / jnp.where(speed > 0, speed, 1.0)[..., None]
+    size = jnp.where(active, jnp.minimum(mu * f_n, (1.0 + e) * mass * speed / dt), 0.0)
+    return size[..., None] * t_dir
 
 
 def book(fstate_old, new, contact: ContactState, force, stabilising, delta, *, dt, gamma):

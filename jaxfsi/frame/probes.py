@@ -79,3 +79,28 @@ class ContactPairs(Probe):
 
     def __call__(self, physics, model, state):
         return state.frame.contact.pairs
+
+
+class Momentum(Probe):
+    """Linear momentum (kg·m/s) of the frame along axis ``component`` (lumped masses)."""
+
+    component: int = eqx.field(static=True, default=0)
+
+    def __call__(self, physics, model, state):
+        from .assembly import lumped_mass
+
+        m = lumped_mass(physics.frame, model.frame, state.frame.conn)[:, self.component]
+        return jnp.sum(m * state.frame.v[:, self.component])
+
+
+class AngularMomentum(Probe):
+    """Angular momentum (kg·m²/s) of the frame about the origin, z component: Σ m (x × v)_z of the
+    lumped node masses plus the nodes' rotary inertia times their spin about z."""
+
+    def __call__(self, physics, model, state):
+        from .assembly import lumped_mass
+
+        fr, dim = state.frame, physics.frame.dim
+        m = lumped_mass(physics.frame, model.frame, fr.conn)
+        orbital = m[:, 0] * (fr.x[:, 0] * fr.v[:, 1] - fr.x[:, 1] * fr.v[:, 0])
+        return jnp.sum(orbital + m[:, -1] * fr.v[:, -1])

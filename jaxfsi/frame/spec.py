@@ -148,7 +148,9 @@ class Contact:
     surface does. Against ``walls`` (half-planes) the impulse-based normal force (15) acts with
     restitution ``restitution`` (e), Coulomb friction (17)(18) with coefficient ``friction`` (μ),
     and a stabilising force pushes penetrated particles out at a speed of at most
-    penetration / (``stabilisation_steps`` Δt). Member–member contact is not yet supported.
+    penetration / (``stabilisation_steps`` Δt). With ``members`` the members also touch each other
+    (elements that share a node never do); ``pair_capacity`` candidate element pairs are kept per
+    step (default 4 per element); more set ``ErrorBit.CONTACT_OVERFLOW``.
     """
 
     walls: tuple[HalfPlane, ...] = ()
@@ -156,6 +158,8 @@ class Contact:
     friction: float = 0.0
     particle_diameter: float = 0.02
     stabilisation_steps: float = 10.0
+    members: bool = False
+    pair_capacity: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -83,7 +83,7 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
     n = nn * ndof
     t_new = t + dt
     if fphys.contact:  # explicit: the forces are held over the step as external loads
-        contact_f, stabilising_f, contact_s = contact.wall_forces(fphys, fmodel, fstate, dt=dt)
+        contact_f, stabilising_f, contact_s, contact_bits = contact.forces(fphys, fmodel, fstate, dt=dt)
         external = contact_f if external is None else external + contact_f
     d_diag, plastic = section_constants(fphys, fmodel)
     d_m = section_matrices(fphys, fstate, d_diag, plastic)
@@ -131,6 +131,7 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
                           d_diag, plastic, d_m, c_k, dt, lin_iters)
     if fphys.contact:
         new = contact.book(fstate, new, contact_s, contact_f, stabilising_f, delta, dt=dt, gamma=gamma)
+        errors = errors | contact_bits
     return new, errors | flag(~solved, ErrorBit.CG_NOT_CONVERGED)
 
 

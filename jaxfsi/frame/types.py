@@ -41,6 +41,8 @@ class FramePhysics(eqx.Module):
     contact_stations: int = eqx.field(static=True, default=0)
     contact_ring: int = eqx.field(static=True, default=0)
     n_walls: int = eqx.field(static=True, default=0)
+    contact_pairs: int = eqx.field(static=True, default=0)
+    contact_region: int = eqx.field(static=True, default=0)
     fracture: bool = eqx.field(static=True, default=False)
 
 

@@ -128,9 +128,10 @@ def _check_contact(spec, dim):
         raise ValueError(f"frame.contact.particle_diameter = {c.particle_diameter!r}: must be positive (m)")
     if not (_positive(c.stabilisation_steps) and c.stabilisation_steps >= 1.0):
         raise ValueError(f"frame.contact.stabilisation_steps = {c.stabilisation_steps!r}: must be ≥ 1 (steps)")
-    if not c.walls:
-        raise ValueError("frame.contact.walls: give at least one HalfPlane (member-member contact is not yet "
-                         "supported)")
+    if not c.walls and not c.members:
+        raise ValueError("frame.contact: give walls (HalfPlane) or members=True; nothing can touch")
+    if c.pair_capacity is not None and not (isinstance(c.pair_capacity, int) and c.pair_capacity > 0):
+        raise ValueError(f"frame.contact.pair_capacity = {c.pair_capacity!r}: must be a positive integer or None")
     for i, w in enumerate(c.walls):
         if len(w.point) != dim or len(w.normal) != dim or not all(math.isfinite(v) for v in w.point + w.normal):
             raise ValueError(f"frame.contact.walls[{i}]: give a point and a normal of {dim} finite coordinates")

@@ -1,5 +1,5 @@
 """Library frame scenes: a cantilever, a simple beam, a portal frame, the paper's two-story frame
-(Table 2), and free beams in contact with the floor (``beam_drop``, ``beam_slide``). Each returns
+(Table 2), and free beams in contact (``beam_drop``, ``beam_slide``, ``beam_collision``). Each returns
 a :class:`jaxfsi.scene.Scene` whose ``frame`` is a :class:`jaxfsi.frame.FrameSpec`; all
 parameters are keyword-only, SI units."""
 
@@ -8,8 +8,8 @@ from __future__ import annotations
 import math
 
 from ..frame import spec as fs
-from ..frame.probes import (CenterVelocity, ContactGap, ContactPairs, HingeCount, LoadFactor, NodeDisplacement,
-                            Reaction)
+from ..frame.probes import (AngularMomentum, CenterVelocity, ContactGap, ContactPairs, HingeCount, LoadFactor,
+                            Momentum, NodeDisplacement, Reaction)
 from ..scene import Scene
 
 
@@ -236,3 +236,34 @@ def beam_slide(*, dim=2, length=1.0, depth=0.1, width=0.1, speed=2.0, friction=0
                   restitution=restitution, particle_diameter=particle_diameter, E=E, nu=nu, sigma_y=sigma_y,
                   rho=rho)
     return _scene("beam_slide", dim, frame, dt, duration, _contact_probes(), params, dtype)
+
+
+def beam_collision(*, dim=2, length=1.0, depth=0.1, width=0.1, speed=1.0, offset=0.4, tilt=0.1, gap=0.002,
+                   restitution=0.15, friction=0.0, particle_diameter=0.02, elements_per_member=2, E=2.05e11,
+                   nu=0.3, sigma_y=2.35e8, rho=7850.0, dt=5.0e-4, duration=0.05, plasticity=False,
+                   dtype="float64"):
+    """Two free beams, no gravity: beam A along x centred at the origin moves up at ``speed`` m/s
+    into beam B at rest above it, B shifted along x by ``offset`` m and turned by ``tilt`` rad, its
+    lowest surface point ``gap`` m above A's top. Member–member contact (paper §3(2)).
+    Probes: linear momentum ``px``, ``py``, angular momentum ``lz`` about the origin and the active
+    contact pairs. In 3D the beams lie in the x–y plane."""
+    half = 0.5 * length
+    c, s = math.cos(tilt), math.sin(tilt)
+    y_b = 0.5 * depth + gap + half * abs(s) + 0.5 * depth * c
+    nodes = (_point(dim, -half, 0.0), _point(dim, half, 0.0),
+             _point(dim, offset - half * c, y_b - half * s), _point(dim, offset + half * c, y_b + half * s))
+    still = _vector(dim)
+    moving = _vector(dim, fy=speed)
+    frame = fs.FrameSpec(
+        nodes=nodes, members=(fs.Member(0, 1), fs.Member(2, 3)), sections=(fs.Rectangle(b=width, d=depth),),
+        materials=(fs.Material(E=E, nu=nu, sigma_y=sigma_y, rho=rho),), analysis="dynamic",
+        elements_per_member=elements_per_member, plasticity=plasticity,
+        initial_velocity=(moving, moving, still, still),
+        contact=fs.Contact(members=True, restitution=restitution, friction=friction,
+                           particle_diameter=particle_diameter))
+    params = dict(dim=dim, length=length, depth=depth, width=width, speed=speed, offset=offset, tilt=tilt,
+                  gap=gap, restitution=restitution, friction=friction, particle_diameter=particle_diameter, E=E,
+                  nu=nu, sigma_y=sigma_y, rho=rho, gravity=False)
+    probes = (Momentum(name="px", component=0), Momentum(name="py", component=1), AngularMomentum(name="lz"),
+              ContactPairs(name="contact_pairs"))
+    return _scene("beam_collision", dim, frame, dt, duration, probes, params, dtype)

@@ -43,7 +43,7 @@ def test_no_contact_is_not_traced(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("contact stage traced")
 
-    monkeypatch.setattr(contact, "wall_forces", boom)
+    monkeypatch.setattr(contact, "forces", boom)
     plain = sf.cantilever(case="free_vibration")
     ph, mo, st = build_frame(plain.frame, dim=2, dtype="float64", dt=plain.dt, gravity=(0.0, -9.81))
     assert not ph.contact and not ph.fracture and mo.contact is None and st.contact is None
@@ -146,3 +146,68 @@ def test_contact_input_errors():
         build(dataclasses.replace(good, sections=(general,)))
     with pytest.raises(ValueError, match="dynamic"):
         build(dataclasses.replace(good, analysis="static"))
+
+
+def _momenta(ph, mo, st, hist):
+    """Linear momentum (steps, dim) and angular momentum about the origin, z (steps,)."""
+    dim = ph.dim
+    m = np.asarray(lumped_mass(ph, mo, st.conn))
+    x, v = np.asarray(hist.x), np.asarray(hist.v)
+    p = np.einsum("nd,snd->sd", m[:, :dim], v[..., :dim])
+    lz = np.sum(m[:, 0] * (x[..., 0] * v[..., 1] - x[..., 1] * v[..., 0]) + m[:, -1] * v[..., -1], 1)
+    return p, lz
+
+
+@pytest.mark.parametrize("dim,tilt,mu", [(2, 0.0, 0.3), (2, 0.1, 0.0), (3, 0.1, 0.3)])
+def test_collision_conserves_momentum(dim, tilt, mu):
+    """Two free beams collide side on (the upper one shifted by 0.4 m and tilted): the contact
+    forces cancel pair by pair, so linear momentum is conserved to 1e-10 relative (measured
+    3e-14); each pair's forces act at one point, so angular momentum changes only by Newmark's own
+    error on the spinning beams, bounded here by 1e-4 of m v L/2 (measured ≤ 2e-5). Kinetic +
+    elastic energy never exceeds its initial value plus the stabilising force's booked work."""
+    scene = sf.beam_collision(dim=dim, tilt=tilt, friction=mu, particle_diameter=0.02 if dim == 2 else 0.05)
+    zero = (0.0,) * dim
+    ph, mo, st = build_frame(scene.frame, dim=dim, dtype="float64", dt=scene.dt, gravity=zero)
+    assert ph.contact_pairs > 0 and ph.n_walls == 0
+    _, hist, err = run_frame(ph, mo, st, 100, dt=scene.dt, gravity=zero)
+    assert int(err) == 0
+    pairs = np.asarray(hist.contact.pairs)
+    assert pairs.max() > 0 and pairs[-10:].max() == 0  # they touched, then separated
+    p, lz = _momenta(ph, mo, st, hist)
+    p0 = float(st.kinetic) * 2.0 / 1.0  # m v with v = 1 m/s: twice the kinetic energy
+    assert np.max(np.abs(p - p[:1])) < 1e-10 * p0
+    assert np.max(np.abs(lz - lz[0])) < 1e-4 * p0 * 0.5
+    energy = np.asarray(hist.kinetic) + np.asarray(hist.elastic)
+    assert np.all(energy <= float(st.kinetic) + np.asarray(hist.contact.stabilisation_work) + 1e-9)
+    # the lower beam slowed down, the upper one took momentum upwards
+    m = np.asarray(lumped_mass(ph, mo, st.conn))[:, 1]
+    upper = np.asarray(st.x[:, 1]) > 0.05
+    v_up = np.asarray(hist.v[-1, :, 1])
+    assert np.sum(m[upper] * v_up[upper]) > 0.2 * p0 and np.sum(m[~upper] * v_up[~upper]) < 0.8 * p0
+
+
+def test_joined_elements_do_not_touch():
+    """Elements that share a node are never candidates, however close (three elements meeting at
+    a node, one folded back onto another); elements apart from each other are."""
+    from jaxfsi.frame.broadphase import candidate_pairs
+
+    x = jax.numpy.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.01], [2.0, 0.0]])
+    conn = jax.numpy.array([[0, 1], [1, 2], [1, 3]])
+    pairs, valid, count = candidate_pairs(x, conn, jax.numpy.array([True, True, True]),
+                                          jax.numpy.full(3, 0.1), jax.numpy.zeros(4), 4)
+    assert int(count) == 0 and not bool(valid.any())
+    conn = jax.numpy.array([[0, 1], [2, 3], [1, 3]])  # 0-1 and 2-3 apart from each other: one pair
+    pairs, valid, count = candidate_pairs(x, conn, jax.numpy.array([True, True, True]),
+                                          jax.numpy.full(3, 0.1), jax.numpy.zeros(4), 1)
+    assert int(count) == 1 and [int(v) for v in pairs[0]] == [0, 1]
+
+
+def test_candidate_overflow_sets_error_bit():
+    """More overlapping element pairs than the capacity: CONTACT_OVERFLOW, not a silent drop."""
+    from jaxfsi.errors import ErrorBit
+
+    scene = sf.beam_collision(gap=0.0005)
+    frame = dataclasses.replace(scene.frame, contact=dataclasses.replace(scene.frame.contact, pair_capacity=1))
+    ph, mo, st = build_frame(frame, dim=2, dtype="float64", dt=scene.dt, gravity=(0.0, 0.0))
+    _, err = jax.jit(lambda m, s: frame_step(ph, m, s, t=0.0, dt=scene.dt, gravity=jax.numpy.zeros(2)))(mo, st)
+    assert int(err) & ErrorBit.CONTACT_OVERFLOW

@@ -1,0 +1,110 @@
+"""Member–member contact by contact particles (paper §3(2), eqs. (15)–(20)).
+
+For each candidate element pair (i, j) (:mod:`.broadphase`) the closest points of the two element
+axes fix the contact region: ``contact_region`` stations along each element, spaced by the particle
+diameter and centred on its closest point (stations beyond the element's ends are dropped), each with
+the section's ring of particles. Particle a of i and b of j are spheres of diameter d_c inset from
+the surface (each sphere's outermost point on the real surface); they are in contact when the step
+would make them overlap, |c_a − c_b| − d_c + Δt min(u, 0) < 0, and their surfaces face each other
+(n_a · n_b < 0). The normal is (16), n = (n_b − n_a)/|n_b − n_a| (from b towards a), u = (ṽ_a − ṽ_b)·n
+with the Newmark-predicted velocities, m_ab = m_i m_j/(m_i + m_j) the reduced mass of the elements.
+Normal force, stabilising force and friction are those of the wall contact (:mod:`.contact`).
+
+Both particles of a pair receive their force at the midpoint of their two surface points, f on a and
+−f on b, so the pair's force and moment cancel exactly: linear and angular momentum are conserved
+by the contact (the paper's (19) keeps only the torque about the element axis).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .contact import _cross, _safe_norm, element_particles, friction_force, normal_force
+
+
+def closest_parameters(p, q):
+    """Parameters (s, t) ∈ [0, 1]² of the closest points of segments p (2, dim) and q (2, dim)
+    (Ericson, *Real-Time Collision Detection*, §5.1.9); parallel segments take s = 0's partner."""
+    d1, d2, r = p[1] - p[0], q[1] - q[0], p[0] - q[0]
+    a, e, f = jnp.dot(d1, d1), jnp.dot(d2, d2), jnp.dot(d2, r)
+    b, c = jnp.dot(d1, d2), jnp.dot(d1, r)
+    denom = a * e - b * b
+    s = jnp.where(denom > 1e-12 * a * e, jnp.clip((b * f - c * e) / jnp.where(denom > 0, denom, 1.0), 0.0, 1.0),
+                  0.0)
+    t = (b * s + f) / e
+    s = jnp.where(t < 0.0, jnp.clip(-c / a, 0.0, 1.0), jnp.where(t > 1.0, jnp.clip((b - c) / a, 0.0, 1.0), s))
+    return s, jnp.clip(t, 0.0, 1.0)
+
+
+def _region_weights(center, length, n_r: int, spacing):
+    """Shape-function weights (n_r, 2) of stations spaced by ``spacing`` (m) around the element's
+    parameter ``center``, and which lie on the element."""
+    s = center + (jnp.arange(n_r) - 0.5 * (n_r - 1)) * spacing / length
+    return jnp.stack([1.0 - s, s], 1), (s >= 0.0) & (s <= 1.0)
+
+
+def _pair(dim, n_r, x2, rot2, v2, frame2, ring2, ring_n2, ring_ok2, mass2, e, mu, k_s, d_c, dt):
+    """Nodal contact forces on the two elements of one pair, each particle pair at its full
+    impulse (before the division of (20)): (2 elements, 2 ends, ndof) for the total and for the
+    stabilising part, and the number of active particle pairs."""
+    s_c, t_c = jax.lax.stop_gradient(closest_parameters(x2[0], x2[1]))
+    sides = []
+    for k, centre in enumerate((s_c, t_c)):
+        chord = x2[k, 1] - x2[k, 0]
+        w, on = _region_weights(centre, jnp.sqrt(jnp.dot(chord, chord)), n_r, d_c)
+        x, v, n, x_axis = element_particles(dim, x2[k], rot2[k], v2[k], frame2[k], ring2[k], ring_n2[k], w)
+        sides.append((x, v, n, x_axis, w, on[:, None] & ring_ok2[k][None, :]))
+    (xa, va, na, axa, wa, oka), (xb, vb, nb, axb, wb, okb) = sides
+    ex = (slice(None), slice(None), None, None)  # a's axes first, b's last: (Sa, Pa, Sb, Pb, …)
+    ey = (None, None, slice(None), slice(None))
+    ca, cb = xa - 0.5 * d_c * na, xb - 0.5 * d_c * nb
+    dist = _safe_norm(ca[ex] - cb[ey])
+    normal = nb[ey] - na[ex]
+    normal = normal / jnp.maximum(_safe_norm(normal), 1e-12)[..., None]
+    u = jnp.sum((va[ex] - vb[ey]) * normal, -1)
+    gap = dist - d_c
+    facing = jnp.sum(na[ex] * nb[ey], -1) < 0.0
+    active = oka[ex[:2] + (None, None)] & okb[(None, None) + ey[2:]] & facing & (gap + dt * jnp.minimum(u, 0.0) < 0)
+    mass = mass2[0] * mass2[1] / (mass2[0] + mass2[1])
+    f_n, stab = normal_force(u, gap, active, mass, e, k_s, dt)
+    v_rel = va[ex] - vb[ey]
+    f_t = friction_force(v_rel - u[..., None] * normal, f_n, active, mass, e, mu, dt)
+    mid = 0.5 * (xa[ex] + xb[ey])
+
+    def nodal(f):
+        on_a = jnp.concatenate([jnp.sum(f, (1, 2, 3)), _station_moment(dim, _cross(dim, mid - axa[:, None, None, None],
+                                                                                     f), (1, 2, 3))], -1)
+        on_b = -jnp.concatenate([jnp.sum(f, (0, 1, 3)), _station_moment(dim, _cross(dim, mid - axb[None, None, :, None],
+                                                                                      f), (0, 1, 3))], -1)
+        return jnp.stack([wa.T @ on_a, wb.T @ on_b])
+
+    return nodal(f_n[..., None] * normal + f_t), nodal(stab[..., None] * normal), jnp.sum(active)
+
+
+def _station_moment(dim, moment, axes):
+    m = jnp.sum(moment, axes)
+    return m[..., None] if dim == 2 else m
+
+
+def member_forces(fphys, fmodel, fstate, v_pred, pairs, valid, *, dt):
+    """Member–member contact forces (nodes, ndof) for the step, total and stabilising part, and the
+    number of active particle pairs, over the candidate ``pairs`` (c, 2) with ``valid`` (c,)."""
+    m, cm = fmodel, fmodel.contact
+    conn = fstate.conn[pairs]  # (c, 2 elements, 2 ends)
+    mass = m.rho * m.A * m.L0 * m.mask
+    fn = jax.vmap(lambda *a: _pair(fphys.dim, fphys.contact_region, *a, cm.restitution, cm.friction,
+                                   cm.stabilisation_steps, cm.diameter, dt))
+    total, stab, count = fn(fstate.x[conn], fstate.rot[conn], v_pred[conn], m.frame0[pairs], cm.ring[pairs],
+                            cm.ring_normal[pairs], cm.ring_mask[pairs], mass[pairs])
+    count = jnp.where(valid, count, 0)
+    # (20) divides by the number of contact points. An element touching several others (a beam
+    # across two elements of another member) would take a full impulse from each pair, so each pair
+    # is divided by the larger of its two elements' total contact points instead: one scale for
+    # both sides keeps f_ab = −f_ba, and no element receives more than one full impulse per step
+    per_element = jnp.zeros(fphys.n_elements, count.dtype).at[pairs[:, 0]].add(count).at[pairs[:, 1]].add(count)
+    scale = 1.0 / jnp.maximum(jnp.maximum(per_element[pairs[:, 0]], per_element[pairs[:, 1]]), 1)
+    keep = (valid[:, None, None, None], scale.astype(fstate.x.dtype)[:, None, None, None])
+    zero = jnp.zeros((fphys.n_nodes, fphys.ndof), fstate.x.dtype)
+    return (zero.at[conn].add(jnp.where(keep[0], total * keep[1], 0.0)),
+            zero.at[conn].add(jnp.where(keep[0], stab * keep[1], 0.0)), jnp.sum(count).astype(jnp.int32))
