@@ -7,6 +7,7 @@ from .spec import (
     Circle,
     Contact,
     DisplacementControl,
+    Fracture,
     FrameSpec,
     GeneralSection,
     HalfPlane,
@@ -23,7 +24,7 @@ from .step import frame_step
 from .types import FrameModel, FramePhysics, FrameState
 
 __all__ = [
-    "Circle", "Contact", "DisplacementControl", "FrameModel", "FramePhysics", "FrameSpec", "FrameState",
+    "Circle", "Contact", "DisplacementControl", "Fracture", "FrameModel", "FramePhysics", "FrameSpec", "FrameState",
     "GeneralSection", "HalfPlane", "Material", "Member", "NodalLoad", "Rectangle", "Support", "build_frame",
     "fixed", "frame_step", "pinned", "roller", "run_frame",
 ]

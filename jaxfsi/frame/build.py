@@ -11,8 +11,9 @@ import numpy as np
 from . import sections as sec
 from .asi_gauss import initial_points
 from .contact import ring_template
+from .fracture import critical_strains
 from .spec import FrameSpec
-from .types import ContactModel, ContactState, FrameModel, FramePhysics, FrameState
+from .types import ContactModel, ContactState, FractureModel, FrameModel, FramePhysics, FrameState
 from .validate import check_mechanism, check_spec
 
 DOF_NAMES = {2: ("ux", "uy", "rz"), 3: ("ux", "uy", "uz", "rx", "ry", "rz")}
@@ -113,6 +114,37 @@ def _contact(spec, dim, member_of, L0, n_el, dtype):
     return model, max(1, math.ceil(float(np.max(L0)) / d - 1e-9)), n_p, pairs, region
 
 
+def default_spares(spec: FrameSpec, conn) -> int:
+    """Spare node slots a breakable frame gets by default: one per element end that can separate
+    (at a supported node, or at a node where two or more element ends meet)."""
+    ends = np.bincount(conn.reshape(-1), minlength=int(conn.max()) + 1)
+    supported = np.zeros_like(ends, bool)
+    supported[[sup.node for sup in spec.supports if any(sup.dofs)]] = True
+    return int(np.sum(ends[(ends >= 2) | supported]))
+
+
+def _fracture(spec, dim, mat_of, props, E, G, n_real, n_nodes, n_el, dtype):
+    """The fracture model's traced part, or None when no material breaks."""
+    if not any(m.fracture is not None for m in spec.materials):
+        return None
+    crit, breakable, tau = [], [], []
+    for k, i in enumerate(mat_of):
+        mat = spec.materials[i]
+        fr = mat.fracture
+        given = (None, None, None) if fr is None else (fr.axial, fr.curvature, fr.shear)
+        crit.append(critical_strains(E[k], G[k], mat.sigma_y, props["A"][k], props["Iy"][k], props["Iz"][k],
+                                     props["Zy"][k], props["Zz"][k], dim, given))
+        breakable.append(fr is not None)
+        tau.append(0.01 if fr is None else fr.smoothing)
+    spare = np.zeros(n_nodes, bool)
+    spare[n_real:] = True
+    return FractureModel(
+        critical=jnp.asarray(_pad(np.array(crit, float), n_el), dtype),
+        breakable=jnp.asarray(_pad(np.array(breakable, bool), n_el, False)),
+        tau=jnp.asarray(_pad(np.array(tau, float), n_el), dtype), spare=jnp.asarray(spare),
+        first_spare=jnp.asarray(n_real, jnp.int32))
+
+
 def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
     """Validate ``spec`` and build the frame's static physics, traced model and initial state.
 
@@ -124,7 +156,9 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
     check_spec(spec, dim=dim, dt=dt)
     ndof = 3 if dim == 2 else 6
     X, conn, member_of, frames = _mesh(spec, dim)
-    n_nodes, n_el = X.shape[0] + spec.spare_nodes, conn.shape[0] + spec.spare_elements
+    breaks = any(m.fracture is not None for m in spec.materials)
+    spares = spec.spare_nodes or (default_spares(spec, conn) if breaks else 0)
+    n_nodes, n_el = X.shape[0] + spares, conn.shape[0] + spec.spare_elements
     mats = spec.materials
     mat_of = np.array([spec.members[m].material for m in member_of])
     consts = [sec.constants(spec.sections[spec.members[m].section]) for m in member_of]
@@ -141,6 +175,7 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
     ctrl = hist if hist else ((0.0, 1e30), (0.0, 1e30))  # the identity u = t for t ≥ 0
     f = lambda a: jnp.asarray(_pad(np.asarray(a, float), n_el), dtype)  # noqa: E731
     contact, stations, ring, pairs, region = _contact(spec, dim, _pad(member_of, n_el), L0, n_el, dtype)
+    fracture = _fracture(spec, dim, mat_of, props, E, E / (2.0 * (1.0 + nu)), X.shape[0], n_nodes, n_el, dtype)
     model = FrameModel(
         E=f(E), G=f(E / (2.0 * (1.0 + nu))), sigma_y=f([mats[i].sigma_y for i in mat_of]),
         rho=f([mats[i].rho for i in mat_of]), **{k: f(v) for k, v in props.items()}, L0=f(L0),
@@ -157,7 +192,7 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
         newton_tol=jnp.asarray(spec.newton_tol if np.dtype(dtype) == np.float64 else max(spec.newton_tol, 1e-5),
                                dtype),
         krylov_tol=jnp.asarray(spec.krylov_tol, jnp.float64),  # the Krylov solve runs in float64
-        contact=contact)
+        contact=contact, fracture=fracture)
     control = -1
     if spec.analysis == "static" and spec.control is not None:
         control = spec.control.node * ndof + spec.control.dof
@@ -171,7 +206,7 @@ def build_frame(spec: FrameSpec, *, dim: int, dtype, dt: float, gravity):
             spec.linear_solver == "auto" and n_el > spec.matrix_free_above),
         krylov_max_iter=int(spec.krylov_max_iter), contact=contact is not None, contact_stations=stations,
         contact_ring=ring, n_walls=len(spec.contact.walls) if contact is not None else 0, contact_pairs=pairs,
-        contact_region=region)
+        contact_region=region, fracture=fracture is not None)
     state = initial_state(phys, model, spec, _pad(conn, n_el), X.shape[0], dtype, gravity)
     if not phys.dynamic:
         check_mechanism(phys, model, state, n_user=len(spec.nodes), names=DOF_NAMES[dim])
@@ -221,5 +256,6 @@ def initial_state(phys, model, spec, conn, n_real, dtype, gravity) -> FrameState
         linear_iterations=jnp.int32(0),
         contact=None if not phys.contact else ContactState(
             force=zeros(nn, ndof), stabilising=zeros(nn, ndof), work=zeros(), stabilisation_work=zeros(),
-            pairs=jnp.int32(0), min_gap=jnp.asarray(jnp.inf, dtype)))
+            pairs=jnp.int32(0), min_gap=jnp.asarray(jnp.inf, dtype)),
+        fracture_origin=jnp.asarray(conn) if phys.fracture else None)
 

@@ -104,3 +104,10 @@ class AngularMomentum(Probe):
         m = lumped_mass(physics.frame, model.frame, fr.conn)
         orbital = m[:, 0] * (fr.x[:, 0] * fr.v[:, 1] - fr.x[:, 1] * fr.v[:, 0])
         return jnp.sum(orbital + m[:, -1] * fr.v[:, -1])
+
+
+class Fractures(Probe):
+    """Number of broken element ends so far (explicit fracture, eqs. (21)–(23))."""
+
+    def __call__(self, physics, model, state):
+        return jnp.sum(state.frame.broken)

@@ -16,14 +16,31 @@ from typing import Literal
 
 
 @dataclasses.dataclass(frozen=True)
+class Fracture:
+    """Explicit fracture (paper §3(3)): an element end breaks when (21) reaches 1 on its strains.
+
+    Critical strains: ``axial`` ε_zz^c, ``curvature`` χ^c (1/m; both bending axes in 3D) and
+    ``shear`` ε_xz^c = ε_yz^c; each None takes the "breaks at yield" value of the member's section
+    (σy/E, M_p/(EI), σy/(√3 G)): the strain of full plasticity in that mode alone, as the paper's
+    brittle timber. ``smoothing`` τ_f (s) of the release force (23): 0.01 in the paper's table."""
+
+    axial: float | None = None
+    curvature: float | None = None
+    shear: float | None = None
+    smoothing: float = 0.01
+
+
+@dataclasses.dataclass(frozen=True)
 class Material:
     """Isotropic elastic–perfectly plastic material: Young's modulus ``E`` (Pa), Poisson's ratio
-    ``nu``, yield stress ``sigma_y`` (Pa), density ``rho`` (kg/m³)."""
+    ``nu``, yield stress ``sigma_y`` (Pa), density ``rho`` (kg/m³); ``fracture`` (:class:`Fracture`)
+    makes its members breakable (None: they never break, and no fracture code is traced)."""
 
     E: float
     nu: float
     sigma_y: float
     rho: float
+    fracture: Fracture | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,7 +218,9 @@ class FrameSpec:
         krylov_tol: relative residual tolerance of the matrix-free solve (max norm, after
             diagonal scaling); krylov_max_iter: its cap per solve. A solve that misses the
             tolerance sets ``ErrorBit.CG_NOT_CONVERGED``.
-        spare_nodes, spare_elements: padded slots reserved for fracture (which creates nodes).
+        spare_nodes, spare_elements: padded slots reserved for fracture (which creates nodes); a
+            frame with a breakable material and ``spare_nodes`` = 0 gets one spare node per element
+            end that can separate (at a support or where two element ends meet).
         contact: the members' contact model (:class:`Contact`), or None: no contact is traced.
     """
 

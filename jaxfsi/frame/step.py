@@ -11,13 +11,14 @@ matrix-free (:mod:`.linear`); a failed matrix-free solve sets ``ErrorBit.CG_NOT_
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
 import jax.numpy as jnp
 
 from ..errors import ErrorBit, flag
-from . import asi_gauss, contact
+from . import asi_gauss, contact, fracture
 from .assembly import element_strain_increments, internal_forces, lumped_mass, section_constants, section_matrices
 from .element import node_config
 from .linear import Tangent, dense_bordered, krylov_bordered
@@ -85,6 +86,10 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
     if fphys.contact:  # explicit: the forces are held over the step as external loads
         contact_f, stabilising_f, contact_s, contact_bits = contact.forces(fphys, fmodel, fstate, dt=dt)
         external = contact_f if external is None else external + contact_f
+    if fphys.fracture:  # claimed spare nodes are free, orphaned nodes held; release forces (22)(23)
+        fmodel = dataclasses.replace(fmodel, fixed=fracture.effective_fixed(fmodel, fstate))
+        release = fracture.release_loads(fphys, fmodel, fstate, t_new)
+        external = release if external is None else external + release
     d_diag, plastic = section_constants(fphys, fmodel)
     d_m = section_matrices(fphys, fstate, d_diag, plastic)
     mass = lumped_mass(fphys, fmodel, fstate.conn)
@@ -132,6 +137,9 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
     if fphys.contact:
         new = contact.book(fstate, new, contact_s, contact_f, stabilising_f, delta, dt=dt, gamma=gamma)
         errors = errors | contact_bits
+    if fphys.fracture:
+        new, fracture_bits = fracture.fracture(fphys, fmodel, new, d_diag, t_new, fstate.fracture_origin)
+        errors = errors | fracture_bits
     return new, errors | flag(~solved, ErrorBit.CG_NOT_CONVERGED)
 
 

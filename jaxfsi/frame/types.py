@@ -67,6 +67,19 @@ class ContactModel(eqx.Module):
     ring_mask: Bool[Array, "el p"]
 
 
+class FractureModel(eqx.Module):
+    """Traced parameters of explicit fracture (paper §3(3)): per element the critical strains of
+    (21) ``critical`` (el, 3 in 2D: ε_zz, χ, ε_xz; el, 5 in 3D: ε_zz, χ_y, χ_z, ε_xz, ε_yz), whether
+    it may break ``breakable`` and the release smoothing ``tau`` τ_f (s); per node whether it is a
+    spare slot ``spare`` (spares are the last nodes, from index ``first_spare``)."""
+
+    critical: Float[Array, "el nc"]
+    breakable: Bool[Array, " el"]
+    tau: Float[Array, " el"]
+    spare: Bool[Array, " nodes"]
+    first_spare: Int[Array, ""]
+
+
 class ContactState(eqx.Module):
     """What the contact stage leaves in the state.
 
@@ -132,6 +145,7 @@ class FrameModel(eqx.Module):
     newton_tol: Float[Array, ""]
     krylov_tol: Float[Array, ""]
     contact: ContactModel | None = None
+    fracture: FractureModel | None = None
 
 
 class FrameState(eqx.Module):
@@ -147,8 +161,9 @@ class FrameState(eqx.Module):
         s: (elements,) current integration point; hinge: (elements,) 0 elastic, −1 / +1 plastic
             hinge at end a / end b.
         yield_value: (elements,) the yield function at the element's more loaded end.
-        broken: (elements, 2) fractured ends; fracture_time (s) and release_force per end are
-            reserved for the fracture model.
+        broken: (elements, 2) fractured ends; fracture_time (s, inf while intact) and
+            release_force (N, N·m: g_f of eq. (22), global, at the end's node) per end;
+            fracture_origin: (elements, 2) the node a broken end left (None without fracture).
         load_factor: λ of the scaled loads (static), 1 in dynamics.
         reaction: (nodes, ndof) support reactions (N, N·m).
         f_ext: (nodes, ndof) external loads of the last step, gravity included (N, N·m).
@@ -187,3 +202,4 @@ class FrameState(eqx.Module):
     newton_iterations: Int[Array, ""]
     linear_iterations: Int[Array, ""]
     contact: ContactState | None = None
+    fracture_origin: Int[Array, "el 2"] | None = None

@@ -149,6 +149,23 @@ def _check_contact(spec, dim):
                              "Circle section")
 
 
+def _check_fracture(spec):
+    for i, mat in enumerate(spec.materials):
+        fr = mat.fracture
+        if fr is None:
+            continue
+        for field in ("axial", "curvature", "shear"):
+            value = getattr(fr, field)
+            if value is not None and not _positive(value):
+                raise ValueError(f"frame.materials[{i}].fracture.{field} = {value!r}: a critical strain must be "
+                                 "positive (or None for the breaks-at-yield value)")
+        if not _positive(fr.smoothing):
+            raise ValueError(f"frame.materials[{i}].fracture.smoothing = {fr.smoothing!r}: τ_f must be positive (s)")
+        if spec.analysis != "dynamic" or not spec.geometric_nonlinearity:
+            raise ValueError(f"frame.materials[{i}].fracture: fracture needs a dynamic analysis with "
+                             "geometric_nonlinearity=True (the separated pieces move freely)")
+
+
 def check_spec(spec, *, dim: int, dt: float) -> None:
     """All static checks of the spec (before meshing)."""
     if dim not in (2, 3):
@@ -162,6 +179,7 @@ def check_spec(spec, *, dim: int, dt: float) -> None:
     _check_loads_supports(spec, ndof)
     _check_analysis(spec, dim, ndof, dt)
     _check_contact(spec, dim)
+    _check_fracture(spec)
 
 
 @eqx.filter_jit

@@ -1,5 +1,6 @@
 """Library frame scenes: a cantilever, a simple beam, a portal frame, the paper's two-story frame
-(Table 2), and free beams in contact (``beam_drop``, ``beam_slide``, ``beam_collision``). Each returns
+(Table 2), free beams in contact (``beam_drop``, ``beam_slide``, ``beam_collision``) and a breaking
+cantilever (``cantilever_break``). Each returns
 a :class:`jaxfsi.scene.Scene` whose ``frame`` is a :class:`jaxfsi.frame.FrameSpec`; all
 parameters are keyword-only, SI units."""
 
@@ -8,8 +9,8 @@ from __future__ import annotations
 import math
 
 from ..frame import spec as fs
-from ..frame.probes import (AngularMomentum, CenterVelocity, ContactGap, ContactPairs, HingeCount, LoadFactor,
-                            Momentum, NodeDisplacement, Reaction)
+from ..frame.probes import (AngularMomentum, CenterVelocity, ContactGap, ContactPairs, Fractures, HingeCount,
+                            LoadFactor, Momentum, NodeDisplacement, Reaction)
 from ..scene import Scene
 
 
@@ -267,3 +268,25 @@ def beam_collision(*, dim=2, length=1.0, depth=0.1, width=0.1, speed=1.0, offset
     probes = (Momentum(name="px", component=0), Momentum(name="py", component=1), AngularMomentum(name="lz"),
               ContactPairs(name="contact_pairs"))
     return _scene("beam_collision", dim, frame, dt, duration, probes, params, dtype)
+
+
+def cantilever_break(*, dim=2, length=1.0, depth=0.05, width=0.05, members=2, elements_per_member=2, E=7.93e7,
+                     nu=0.4, sigma_y=1.0e5, rho=491.0, smoothing=0.01, plasticity=True, dt=5.0e-4, duration=0.3,
+                     dtype="float64"):
+    """A timber-like cantilever along x, fixed at x = 0, under its own weight applied suddenly at
+    t = 0, made of a material that breaks at yield (paper §3(3), eq. (21) with the full-plastic
+    strains). With the default σy its weight's moment at the root is 1.9 M_p, so the root end breaks
+    while the beam swings down, and the freed beam falls. Probes: ``tip_dy``, the centre-of-mass
+    velocity ``vy`` and the number of broken ends ``fractures``."""
+    nodes = tuple(_point(dim, length * i / members) for i in range(members + 1))
+    material = fs.Material(E=E, nu=nu, sigma_y=sigma_y, rho=rho, fracture=fs.Fracture(smoothing=smoothing))
+    supports = (fs.fixed(0, dim=dim),)
+    frame = fs.FrameSpec(
+        nodes=nodes, members=tuple(fs.Member(i, i + 1) for i in range(members)),
+        sections=(fs.Rectangle(b=width, d=depth),), materials=(material,), supports=supports, analysis="dynamic",
+        elements_per_member=elements_per_member, plasticity=plasticity)
+    params = dict(dim=dim, length=length, depth=depth, width=width, members=members, E=E, nu=nu, sigma_y=sigma_y,
+                  rho=rho, smoothing=smoothing)
+    probes = (NodeDisplacement(name="tip_dy", node=members, component=1), CenterVelocity(name="vy", component=1),
+              Fractures(name="fractures"))
+    return _scene("cantilever_break", dim, frame, dt, duration, probes, params, dtype)

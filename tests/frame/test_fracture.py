@@ -1,0 +1,132 @@
+"""Explicit fracture (paper §3(3), eqs. (21)–(23)), float64: static switch, the breaks-at-yield
+critical strains, a cantilever breaking at its root under its own weight (2D and 3D) and the
+spare-slot error bit."""
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxfsi.errors import ErrorBit
+from jaxfsi.frame import build_frame, fracture, frame_step, run_frame
+from jaxfsi.frame import spec as fs
+from jaxfsi.frame.assembly import lumped_mass, section_constants
+from jaxfsi.scenes import frames as sf
+
+N_STEPS = 600
+G = 9.81
+
+
+def test_no_fracture_is_not_traced(monkeypatch):
+    """A frame whose materials cannot break traces no fracture code; a breakable one does."""
+    def boom(*a, **k):
+        raise AssertionError("fracture traced")
+
+    monkeypatch.setattr(fracture, "fracture", boom)
+    monkeypatch.setattr(fracture, "release_loads", boom)
+    plain = sf.cantilever(case="free_vibration")
+    ph, mo, st = build_frame(plain.frame, dim=2, dtype="float64", dt=plain.dt, gravity=(0.0, 0.0))
+    assert not ph.fracture and mo.fracture is None and st.fracture_origin is None
+    jax.jit(lambda m, s: frame_step(ph, m, s, t=0.0, dt=plain.dt, gravity=jnp.zeros(2)))(mo, st)
+    brk = sf.cantilever_break()
+    ph, mo, st = build_frame(brk.frame, dim=2, dtype="float64", dt=brk.dt, gravity=brk.gravity)
+    assert ph.fracture
+    with pytest.raises(AssertionError, match="fracture traced"):
+        jax.jit(lambda m, s: frame_step(ph, m, s, t=0.0, dt=brk.dt, gravity=jnp.array(brk.gravity)))(mo, st)
+
+
+def test_breaks_at_yield_defaults():
+    """χ^c = M_p/(EI) = 3σy/(E d) for a rectangle, ε_zz^c = σy/E, ε_xz^c = σy/(√3 G); so a pure
+    end moment M_p, or a pure axial force N_p, gives (21) = 1 exactly."""
+    E, nu, sy, b, d = 7.93e7, 0.4, 5.98e5, 0.1, 0.2
+    G_ = E / (2 * (1 + nu))
+    c = fracture.critical_strains(E, G_, sy, b * d, d * b**3 / 12, b * d**3 / 12, d * b * b / 4, b * d * d / 4, 2,
+                                  (None, None, None))
+    assert c[0] == pytest.approx(sy / E, rel=1e-14)
+    assert c[1] == pytest.approx(3 * sy / (E * d), rel=1e-14)
+    assert c[2] == pytest.approx(sy / (math.sqrt(3) * G_), rel=1e-14)
+    d_diag = jnp.array([E * b * d, E * b * d**3 / 12, 5 / 6 * G_ * b * d])
+    mp = sy * b * d * d / 4
+    # a uniform moment M_p (no shear): stress point forces σ = (0, M_p, 0) at any s
+    f = fracture.end_criterion(jnp.array([0.0, mp, 0.0]), 0.0, 1.0, d_diag, jnp.array(c), 2)
+    np.testing.assert_allclose(np.asarray(f), 1.0, rtol=1e-12)
+    f = fracture.end_criterion(jnp.array([sy * b * d, 0.0, 0.0]), 0.0, 1.0, d_diag, jnp.array(c), 2)
+    np.testing.assert_allclose(np.asarray(f), 1.0, rtol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cantilever_breaks_at_root_and_falls(dim):
+    """Under its suddenly applied weight (1.9 M_p at the root) the cantilever breaks first at the
+    fixed end, where (21) peaks; the release force at the support follows H(Δt_f) g_f of (22)(23)
+    to 1e-6 of |g_f| (the orphaned support node carries exactly the release load); after τ_f the
+    freed beam's centre of mass falls at g to 1 % (measured 1e-13); kinetic + elastic + plastic −
+    event energy stays below the work of the loads."""
+    scene = sf.cantilever_break(dim=dim)
+    ph, mo, st = build_frame(scene.frame, dim=dim, dtype="float64", dt=scene.dt, gravity=scene.gravity)
+    assert ph.n_nodes == 5 + 7  # default spares: the support's end and two at each interior node
+    _, hist, err = run_frame(ph, mo, st, N_STEPS, dt=scene.dt, gravity=scene.gravity)
+    assert int(err) == 0
+    broken = np.asarray(hist.broken)
+    k = int(np.argmax(broken.reshape(N_STEPS, -1).any(1)))
+    assert 0 < k < N_STEPS // 2
+    assert broken[k].sum() == 1 and broken[k, 0, 0] and broken[-1].sum() == 1  # the root end only
+    d_diag, _ = section_constants(ph, mo)
+    crit = jax.vmap(lambda sg, s, L, d, c: fracture.end_criterion(sg, s, L, d, c, dim))(
+        hist.sigma[k - 1], hist.s[k - 1], mo.L0, d_diag, mo.fracture.critical)
+    crit = np.where(np.asarray(mo.mask)[:, None], np.asarray(crit), 0.0)
+    assert np.unravel_index(np.argmax(crit), crit.shape) == (0, 0)
+    conn = np.asarray(hist.conn[-1])
+    assert conn[0, 0] == 5 and int(hist.fracture_origin[-1][0, 0]) == 0  # re-linked to the first spare
+    # release force at the support: reaction = H g_f
+    g_f = np.asarray(hist.release_force[k, 0, 0])
+    t_f = float(hist.fracture_time[k, 0, 0])
+    n_tau = int(round(0.01 / scene.dt))
+    t = scene.dt * np.arange(1, N_STEPS + 1)
+    h = 0.5 * (1 + np.cos(np.pi * np.clip((t - t_f) / 0.01, 0, 1)))
+    h = np.where(t - t_f < 0.01, h, 0.0)
+    react = np.asarray(hist.reaction[k + 1:k + n_tau + 5, 0])
+    np.testing.assert_allclose(react, h[k + 1:k + n_tau + 5, None] * g_f[None], atol=1e-6 * np.abs(g_f).max())
+    # free fall after the release
+    m = np.asarray(lumped_mass(ph, mo, hist.conn[-1]))[:, 1]
+    vy = np.asarray(hist.v[:, :, 1]) @ m / m.sum()
+    j = k + n_tau + 2
+    assert -np.polyfit(t[j:], vy[j:], 1)[0] == pytest.approx(G, rel=0.01)
+    ledger = (np.asarray(hist.kinetic) + np.asarray(hist.elastic) + np.asarray(hist.plastic_dissipation)
+              - np.asarray(hist.event_energy) - np.asarray(hist.external_work))
+    scale = float(np.max(np.abs(hist.external_work)))
+    assert np.all(ledger <= 1e-9 * scale)
+    # after the break the ledger gains at most the trapezoid rule's error on the release pair's work
+    # (measured: 1.2e-5 of the work in 3D, nothing in 2D)
+    assert np.all(ledger[k:] <= ledger[k - 1] + 2e-5 * scale)
+
+
+def test_spare_exhaustion_sets_error_bit():
+    """Two cantilevers that break in the same step with one spare node slot: one breaks, the
+    other stays joined and FRACTURE_SLOTS_EXHAUSTED is set."""
+    base = sf.cantilever_break().frame
+    frame = dataclasses.replace(
+        base, nodes=((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)),
+        members=(fs.Member(0, 1), fs.Member(2, 3)), supports=(fs.fixed(0, dim=2), fs.fixed(2, dim=2)),
+        spare_nodes=1)
+    ph, mo, st = build_frame(frame, dim=2, dtype="float64", dt=5e-4, gravity=(0.0, -G))
+    _, hist, err = run_frame(ph, mo, st, 150, dt=5e-4, gravity=(0.0, -G))
+    assert int(err) & ErrorBit.FRACTURE_SLOTS_EXHAUSTED
+    assert int(np.asarray(hist.broken[-1]).sum()) == 1
+
+
+def test_fracture_input_errors():
+    """Bad fracture input: a ValueError naming the field."""
+    base = sf.cantilever_break().frame
+    mat = base.materials[0]
+
+    def build(frame):
+        build_frame(frame, dim=2, dtype="float64", dt=5e-4, gravity=(0.0, -G))
+
+    with pytest.raises(ValueError, match="fracture.curvature"):
+        build(dataclasses.replace(base, materials=(dataclasses.replace(
+            mat, fracture=fs.Fracture(curvature=-1.0)),)))
+    with pytest.raises(ValueError, match="geometric_nonlinearity"):
+        build(dataclasses.replace(base, geometric_nonlinearity=False))
