@@ -12,14 +12,14 @@ from . import reference, scenes  # noqa: E402
 from .build import build  # noqa: E402
 from .errors import ErrorBit  # noqa: E402
 from .scene import (  # noqa: E402
-    FluidBlock, FluidSpec, Mesh, Numerics, Polyline, Scene, WallMotion, WallSpec,
+    CouplingSpec, FluidBlock, FluidSpec, Mesh, Numerics, Polyline, Scene, WallMotion, WallSpec,
 )
 from .run import Result, SimulationError, run  # noqa: E402
 from .simulate import simulate  # noqa: E402
 from .walls.motion import piston  # noqa: E402
 
 __all__ = [
-    "ErrorBit", "FluidBlock", "FluidSpec", "Mesh", "Numerics", "Polyline", "Result", "Scene",
-    "SimulationError", "WallMotion", "WallSpec", "build", "piston", "reference", "run", "scenes",
+    "CouplingSpec", "ErrorBit", "FluidBlock", "FluidSpec", "Mesh", "Numerics", "Polyline", "Result",
+    "Scene", "SimulationError", "WallMotion", "WallSpec", "build", "piston", "reference", "run", "scenes",
     "simulate",
 ]

@@ -258,7 +258,7 @@ def build(scene: Scene):
     model = Model(dt=jnp.asarray(scene.dt), gravity=jnp.asarray(scene.gravity, float))
     state = State(t=jnp.zeros((), dtype), step=jnp.zeros((), jnp.int32), errors=jnp.zeros((), jnp.int32))
 
-    topo = None
+    topo = surfaces = None
     if scene.fluid is not None:
         _check_fluid(scene)
         spec = scene.fluid
@@ -266,8 +266,16 @@ def build(scene: Scene):
         anchor_spacing = ANCHOR_SPACING[scene.dim] * spec.dx
         x = np.concatenate([lattice(b.lo, b.hi, spec.dx) for b in spec.blocks])
         _check_inside(x, scene.domain, "fluid.blocks")
-        if scene.walls is not None:
-            topo, wphys, wmodel, wstate = _build_walls(scene, dtype, anchor_spacing, support)
+        walls_spec = scene.walls
+        if scene.frame is not None:  # members are walls to the fluid; fluid inside them is carved out
+            from .coupling.build import coupled_walls
+            from .coupling.surface2d import inside_solids
+
+            walls_spec, surfaces = coupled_walls(scene)
+            x = x[~inside_solids(surfaces.solids, x)]
+        if walls_spec is not None:
+            topo, wphys, wmodel, wstate = _build_walls(scene.replace(walls=walls_spec), dtype,
+                                                       anchor_spacing, support)
             _check_clearance(x, topo, spec.dx)
             topo.check_closed_around(x, scene.gravity)
             physics = Physics(dim=scene.dim, dtype=scene.dtype, walls=wphys)
@@ -346,6 +354,14 @@ def build(scene: Scene):
                       frame=frame_model)
         state = State(t=state.t, step=state.step, errors=state.errors, walls=state.walls,
                       fluid=state.fluid, nbrs=state.nbrs, energy=state.energy, frame=frame_state)
+    if surfaces is not None:
+        from .coupling.build import build_coupling
+
+        cphys, cmodel, cstate, walls = build_coupling(scene, surfaces, physics.frame, state.frame,
+                                                      state.walls)
+        physics = dataclasses.replace(physics, coupling=cphys)
+        model = dataclasses.replace(model, coupling=cmodel)
+        state = dataclasses.replace(state, coupling=cstate, walls=walls)
     return physics, model, state
 
 

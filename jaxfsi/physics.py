@@ -20,6 +20,7 @@ class Physics(eqx.Module):
         fluid: ``jaxfsi.sph.FluidPhysics`` or ``None``.
         walls: ``jaxfsi.walls.WallPhysics`` or ``None``.
         frame: the frame solver's static part or ``None``.
+        coupling: ``jaxfsi.coupling.types.CouplingPhysics`` when fluid and frame interact.
     """
 
     dim: int = eqx.field(static=True)
@@ -27,6 +28,7 @@ class Physics(eqx.Module):
     fluid: Any = None
     walls: Any = None
     frame: Any = None
+    coupling: Any = None
 
 
 class Model(eqx.Module):
@@ -35,7 +37,7 @@ class Model(eqx.Module):
     Attributes:
         dt: time step (s).
         gravity: (dim,) acceleration (m/s²).
-        fluid, walls, frame: the subsystems' parameters, ``None`` where absent.
+        fluid, walls, frame, coupling: the subsystems' parameters, ``None`` where absent.
     """
 
     dt: Any
@@ -43,3 +45,4 @@ class Model(eqx.Module):
     fluid: Any = None
     walls: Any = None
     frame: Any = None
+    coupling: Any = None

@@ -108,6 +108,21 @@ class WallSpec:
 
 
 @dataclasses.dataclass(frozen=True)
+class CouplingSpec:
+    """How a scene's fluid and frame are coupled (paper §4), used when a scene has both.
+
+    The scheme is the Conventional Serial Staggered (CSS) one: the fluid steps with the structure
+    as the last frame step left it, the fluid's reaction on the member surfaces goes to the frame
+    as nodal loads, the frame steps, and the member surfaces move with it.
+
+    Attributes:
+        frame_substeps: frame steps of Δt/k per fluid step (k ≥ 1).
+    """
+
+    frame_substeps: int = 1
+
+
+@dataclasses.dataclass(frozen=True)
 class Numerics:
     """Solver controls. Iteration caps and capacities are static (they set array shapes).
 
@@ -150,6 +165,8 @@ class Scene:
         domain: ``(lo, hi)`` corners of the box every particle must stay in (m).
         gravity: acceleration vector (m/s²).
         fluid, walls, frame: the bodies.
+        coupling: how fluid and frame interact when the scene has both (members are walls to
+            the fluid, and feel its load); ignored otherwise.
         numerics: solver controls.
         probes: quantities recorded in ``Result.series`` at every saved frame.
         dtype: "float64" or "float32" for state and operators (the PPE is always solved in float64).
@@ -165,6 +182,7 @@ class Scene:
     fluid: FluidSpec | None = None
     walls: WallSpec | None = None
     frame: "FrameSpec | None" = None
+    coupling: CouplingSpec = CouplingSpec()
     numerics: Numerics = Numerics()
     probes: tuple[Any, ...] = ()
     dtype: Literal["float64", "float32"] = "float64"

@@ -38,6 +38,7 @@ class State(eqx.Module):
         fluid: ``jaxfsi.sph.FluidState`` or ``None``.
         walls: ``jaxfsi.walls.WallState`` or ``None``.
         frame: the frame solver's state or ``None``.
+        coupling: ``jaxfsi.coupling.types.CouplingState`` when the scene has fluid and frame.
         nbrs: the jax-md neighbour list over fluid particles and wall anchors, or ``None``.
         errors: OR of :class:`jaxfsi.errors.ErrorBit` over all steps.
         energy: :class:`Energy` ledger of the fluid, or ``None``.
@@ -48,6 +49,7 @@ class State(eqx.Module):
     fluid: Any = None
     walls: Any = None
     frame: Any = None
+    coupling: Any = None
     nbrs: Any = None
     errors: Int[Array, ""] = None
     energy: Energy | None = None

@@ -1,6 +1,10 @@
 """One CSS time step (paper §4; DESIGN.md §3) as a fixed chain of named pure stages.
 
 A subsystem that is ``None`` in ``physics`` is skipped at trace time: its stages never compile.
+With a fluid and a frame, the Conventional Serial Staggered scheme (Farhat & Lesoinne): the fluid
+steps with the member surfaces where and as fast as the frame left them at tⁿ, its reaction on
+them goes to the frame's nodes, the frame steps to tⁿ⁺¹ (optionally in k sub-steps), and the
+surfaces move with it.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ import jax.numpy as jnp
 
 from . import energy
 from .errors import ErrorBit, flag
+from .coupling import stage as coupling_stage
 from .sph import stage as fluid_stage
 from .walls import stage as wall_stage
 
@@ -18,6 +23,20 @@ from .walls import stage as wall_stage
 def _finite(tree) -> jax.Array:
     leaves = [x for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.floating)]
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves])) if leaves else True
+
+
+def _frame_steps(physics, model, state, external):
+    """The frame from tⁿ to tⁿ⁺¹: one step, or k sub-steps of Δt/k under the same fluid load."""
+    from .frame import frame_step  # the frame solver is optional: imported only when present
+
+    k = 1 if physics.coupling is None else physics.coupling.frame_substeps
+    dt = model.dt / k
+    frame, errors = state.frame, jnp.zeros((), jnp.int32)
+    for i in range(k):
+        frame, bit = frame_step(physics.frame, model.frame, frame, t=state.t + i * dt, dt=dt,
+                                gravity=model.gravity, external=external)
+        errors = errors | bit
+    return frame, errors
 
 
 def step(physics, model, state):
@@ -60,18 +79,23 @@ def step(physics, model, state):
             )
 
     if physics.frame is not None:
-        from .frame import frame_step  # the frame solver is optional: imported only when present
-
+        external = None
+        if physics.coupling is not None:
+            with jax.named_scope("coupling_fluid_to_frame"):
+                external = coupling_stage.frame_load(physics, model, state, out.loads)
+                state = eqx.tree_at(lambda s: s.coupling.load, state, external)
         with jax.named_scope("frame_newmark"):
-            frame, bit = frame_step(
-                physics.frame, model.frame, state.frame, t=state.t, dt=dt, gravity=model.gravity
-            )
+            frame, bit = _frame_steps(physics, model, state, external)
             errors = errors | bit
             state = eqx.tree_at(lambda s: s.frame, state, frame)
 
     if physics.walls is not None and physics.walls.moving:
         with jax.named_scope("walls_advance"):
             state = eqx.tree_at(lambda s: s.walls, state, wall_stage.advance(state.walls, dt))
+
+    if physics.coupling is not None:
+        with jax.named_scope("coupling_frame_to_walls"):
+            state = eqx.tree_at(lambda s: s.walls, state, coupling_stage.move_walls(state, dt))
 
     return eqx.tree_at(
         lambda s: (s.t, s.step, s.errors), state, (state.t + dt, state.step + 1, errors)

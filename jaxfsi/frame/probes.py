@@ -18,6 +18,17 @@ class NodeDisplacement(Probe):
         return state.frame.x[self.node, self.component] - model.frame.X0[self.node, self.component]
 
 
+class NodeRotation(Probe):
+    """Rotation (rad) of ``node`` about z (2D: its angle; 3D: the z-axis angle of its rotation
+    matrix, atan2(R₁₀, R₀₀), meaningful for rotations mostly about z)."""
+
+    node: int = eqx.field(static=True, default=0)
+
+    def __call__(self, physics, model, state):
+        rot = state.frame.rot[self.node]
+        return rot if rot.ndim == 0 else jnp.arctan2(rot[1, 0], rot[0, 0])
+
+
 class LoadFactor(Probe):
     """λ of the scaled loads (static analyses; 1 in dynamics)."""
 

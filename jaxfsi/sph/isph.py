@@ -31,11 +31,18 @@ class WallLoads(eqx.Module):
         force: (F, dim) force on each feature (N; N/m in 2D).
         moment: (F,) moment about the feature's origin (N·m; N·m/m in 2D).
         power: power the walls deliver to the fluid (W; W/m in 2D).
+        link_force: (L, dim) force of each (particle, feature) link on its feature, guard
+            impulses included (the summands of ``force``; what the coupling distributes).
+        link_point: (L, dim) where it acts: the feature's nearest point to the particle (m).
+        link_feature: (L,) the link's feature (padding = the feature count).
     """
 
     force: jax.Array
     moment: jax.Array
     power: jax.Array
+    link_force: jax.Array
+    link_point: jax.Array
+    link_feature: jax.Array
 
 
 def ghost_velocity(v_j, v_wall, normal, slip: bool):

@@ -127,7 +127,8 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
         mass = density * fm.volume.astype(dtype)
         force, f_link, power = isph.wall_loads(triple, mass, wp, n_feat, guard, dt)
         moment = isph.moments(f_link, wp, feats.origin, n_feat)
-        loads = isph.WallLoads(force=force, moment=moment, power=power)
+        loads = isph.WallLoads(force=force, moment=moment, power=power, link_force=f_link,
+                               link_point=wp.contact, link_feature=wp.links.feature)
 
     return FluidStep(
         x=x_new, v=v_new, p=p, rho=density * wsum / fm.n0, surface=surface,

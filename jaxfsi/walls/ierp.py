@@ -39,6 +39,19 @@ from .types import (
 )
 #: Corners within this angle (rad) of π are flat joints: no corner term, segments clipped.
 FLAT_TOLERANCE = 1.0e-3
+#: A concave corner's form (segments running on past it, eq. (8)'s point mirror) fades in
+#: between FLAT_TOLERANCE and this angle (rad) short of π. The two forms differ by a line mirror
+#: less a point mirror, a finite amount even as θ → π, so a switch would jump wherever a bending
+#: member's face kinks through the tolerance; over the blend both forms are weighted (a
+#: smoothstep), and the flat form's deficit there is at most (π − θ)/2π of the support.
+CONCAVE_BLEND = 0.05
+
+
+def concave_strength(theta):
+    """How much of the concave corner's form acts at fluid angle θ (rad): 0 up to
+    FLAT_TOLERANCE short of π, 1 beyond CONCAVE_BLEND, a C¹ smoothstep between."""
+    u = jnp.clip((math.pi - theta - FLAT_TOLERANCE) / (CONCAVE_BLEND - FLAT_TOLERANCE), 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
 
 
 def _left_normal(t):
@@ -71,12 +84,13 @@ def features(physics: WallPhysics, walls: WallState) -> Features:
     convex = has_corner & (theta > math.pi + FLAT_TOLERANCE)
     corner_kind = jnp.where(concave, KIND_CONCAVE, jnp.where(convex, KIND_CONVEX, KIND_NONE))
     safe_theta = jnp.where(concave, theta, 1.0)
-    corner_weight = jnp.where(concave, (2.0 * math.pi - 3.0 * safe_theta) / safe_theta,
+    strength = jnp.where(concave, concave_strength(theta), 0.0)
+    corner_weight = jnp.where(concave, strength * (2.0 * math.pi - 3.0 * safe_theta) / safe_theta,
                               ierp3d.convex_corner_weight(theta))
 
-    # A segment runs on past an end only where that end is a concave corner.
-    clip_lo = ~concave[a_idx]
-    clip_hi = ~concave[b_idx]
+    # A segment runs on past an end where that end is a concave corner, by its strength.
+    run_lo = strength[a_idx]
+    run_hi = strength[b_idx]
 
     # Region cuts, half-planes through the vertex that each particle of a pair must pass. A
     # segment's at a convex end: its reflection of x lies behind the neighbour, R n_adj·(x − c) ≤ 0.
@@ -100,8 +114,8 @@ def features(physics: WallPhysics, walls: WallState) -> Features:
         tangent_out=jnp.concatenate([seg_t, t_out]),
         normal=jnp.concatenate([_left_normal(seg_t), jnp.zeros_like(x)]),
         length=jnp.concatenate([seg_len, jnp.zeros(x.shape[0], x.dtype)]),
-        clip_lo=jnp.concatenate([clip_lo, jnp.ones(x.shape[0], bool)]),
-        clip_hi=jnp.concatenate([clip_hi, jnp.ones(x.shape[0], bool)]),
+        run_lo=jnp.concatenate([run_lo, jnp.zeros(x.shape[0], x.dtype)]),
+        run_hi=jnp.concatenate([run_hi, jnp.zeros(x.shape[0], x.dtype)]),
         cut_point=jnp.concatenate([seg_cut_points, jnp.broadcast_to(x[:, None], corner_cuts.shape)]),
         cut_dir=jnp.concatenate([seg_cuts, corner_cuts]),
         cut_closed=jnp.concatenate([jnp.ones((n_seg, 4), bool),
@@ -138,9 +152,10 @@ def mirror(feat: Features, x_i, x_j):
     # Each end is tested in coordinates of its own vertex, so that two segments meeting at a
     # joint evaluate the same number there and split the pairs [·, 0) / [0, ·) exactly.
     s_cross = crossing_from(feat.origin)
-    inside = (~feat.clip_lo | (s_cross >= 0.0)) & (~feat.clip_hi | (crossing_from(feat.end) < 0.0))
+    before, past = s_cross < 0.0, crossing_from(feat.end) >= 0.0
+    reach = jnp.where(before, feat.run_lo, jnp.where(past, feat.run_hi, 1.0))
     in_region = _passes_cuts(feat, x_i) & _passes_cuts(feat, x_j)
-    seg_weight = jnp.where(in_front & inside & in_region, 1.0, 0.0)
+    seg_weight = jnp.where(in_front & in_region, reach, 0.0)
     x_seg = x_j - 2.0 * d_j * feat.normal
     frac = jnp.clip(s_cross / jnp.where(polygon, feat.length, 1.0), 0.0, 1.0)
     v_seg = (1.0 - frac) * feat.vel_a + frac * feat.vel_b

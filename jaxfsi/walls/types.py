@@ -88,8 +88,9 @@ class Features(eqx.Module):
         tangent_out: (F, dim) outgoing direction (corners; equals ``tangent`` for segments).
         normal: (F, dim) unit normal into the fluid (segments).
         length: (F,) segment length (m).
-        clip_lo, clip_hi: (F,) whether the segment's ghost region stops at a / b (convex, flat or
-            open end there) rather than running on under a concave neighbour.
+        run_lo, run_hi: (F,) how much of the segment's ghost region runs on past a / b: 1 past
+            a concave corner (eq. (8) expects the whole mirror), 0 at convex, flat or open ends
+            (clipped), the corner's strength between (``ierp.concave_strength``).
         cut_point, cut_dir, cut_closed: (F, 4, dim), (F, 4, dim), (F, 4) half-planes through a
             convex vertex that each particle of a pair must pass, (x − p)·u ≥ 0 (closed) or > 0:
             a segment's region at a convex end, a convex corner's region; u = 0 where unused.
@@ -106,8 +107,8 @@ class Features(eqx.Module):
     tangent_out: Float[Array, "f d"]
     normal: Float[Array, "f d"]
     length: Float[Array, " f"]
-    clip_lo: Bool[Array, " f"]
-    clip_hi: Bool[Array, " f"]
+    run_lo: Float[Array, " f"]
+    run_hi: Float[Array, " f"]
     cut_point: Float[Array, "f c d"]
     cut_dir: Float[Array, "f c d"]
     cut_closed: Bool[Array, "f c"]

@@ -1,0 +1,49 @@
+"""Scene → the coupling's walls, static part, traced parameters and state (host side)."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from ..frame.build import _mesh
+from ..scene import Scene, WallSpec
+from .surface2d import MemberSurfaces, member_surfaces, section_extent
+from .transfer import place_walls
+from .types import CouplingModel, CouplingPhysics, CouplingState
+
+
+def coupled_walls(scene: Scene) -> tuple[WallSpec, MemberSurfaces]:
+    """The walls the fluid of a scene with a frame sees: the fixed walls with the members'
+    surfaces merged in (:func:`surface2d.member_surfaces`)."""
+    if scene.dim != 2:
+        raise ValueError(
+            "Scene: a frame in a 3D fluid is not coupled yet (2D scenes couple); run the fluid "
+            "and the frame as separate 3D scenes, or use dim=2")
+    if scene.coupling.frame_substeps < 1:
+        raise ValueError(f"Scene.coupling.frame_substeps = {scene.coupling.frame_substeps}: give "
+                         "k ≥ 1 frame steps per fluid step")
+    nodes, conn, member_of, _ = _mesh(scene.frame, scene.dim)
+    fixed = () if scene.walls is None else scene.walls.polygons
+    surfaces = member_surfaces(scene.frame, nodes, conn, member_of, fixed)
+    slip = False if scene.walls is None else scene.walls.slip
+    return WallSpec(polygons=surfaces.polylines, slip=slip), surfaces
+
+
+def build_coupling(scene: Scene, surfaces: MemberSurfaces, frame_phys, frame_state, walls_state):
+    """The coupling's (physics, model, state) and the walls placed on the frame's initial
+    configuration (with its initial velocity)."""
+    spec = scene.frame
+    _, conn, member_of, _ = _mesh(spec, scene.dim)
+    dtype = walls_state.vertices.dtype
+    width = np.zeros(frame_phys.n_elements)
+    width[: len(conn)] = [section_extent(spec.sections[spec.members[m].section],
+                                         spec.members[m].section)[1] for m in member_of]
+    cstate = CouplingState(
+        vertex_node=jnp.asarray(surfaces.vertex_node),
+        vertex_offset=jnp.asarray(surfaces.vertex_offset, dtype),
+        segment_element=jnp.asarray(surfaces.segment_element),
+        load=jnp.zeros((frame_phys.n_nodes, frame_phys.ndof), dtype),
+    )
+    cphys = CouplingPhysics(frame_substeps=int(scene.coupling.frame_substeps))
+    cmodel = CouplingModel(width=jnp.asarray(width, dtype))
+    return cphys, cmodel, cstate, place_walls(cstate, frame_state, walls_state)

@@ -1,0 +1,26 @@
+"""Probes of the coupling (see :mod:`jaxfsi.probes`): the fluid's load on the structure."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ..probes import Probe
+
+
+class InterfaceForce(Probe):
+    """The fluid's total load on the frame in the last step, from the nodal loads it received:
+    ``component`` "fx", "fy" (N) or "moment" (N·m, about the z axis through ``about``, m). In 2D
+    these are the per-unit-depth loads times the members' out-of-plane width."""
+
+    component: str = eqx.field(static=True, default="fx")
+    about: tuple[float, float] = eqx.field(static=True, default=(0.0, 0.0))
+
+    def __call__(self, physics, model, state):
+        load, x = state.coupling.load, state.frame.x
+        if self.component == "fx":
+            return jnp.sum(load[:, 0])
+        if self.component == "fy":
+            return jnp.sum(load[:, 1])
+        r = x - jnp.asarray(self.about, x.dtype)
+        return jnp.sum(r[:, 0] * load[:, 1] - r[:, 1] * load[:, 0] + load[:, 2])

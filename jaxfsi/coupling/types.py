@@ -1,0 +1,49 @@
+"""Static part, traced parameters and state of the fluid–structure coupling."""
+
+from __future__ import annotations
+
+import equinox as eqx
+from jaxtyping import Array, Float, Int
+
+
+class CouplingPhysics(eqx.Module):
+    """Static coupling configuration.
+
+    Attributes:
+        frame_substeps: frame steps of Δt/k per fluid step (CSS with sub-cycling; k = 1 is the
+            paper's scheme).
+    """
+
+    frame_substeps: int = eqx.field(static=True)
+
+
+
+class CouplingModel(eqx.Module):
+    """Traced coupling parameters.
+
+    Attributes:
+        width: (elements,) out-of-plane width b of each element's section (m; 2D only: the fluid's
+            forces are per unit depth, a member receives them times b).
+    """
+
+    width: Float[Array, " el"]
+
+
+
+class CouplingState(eqx.Module):
+    """Which wall vertices follow which node, and the load the frame last received.
+
+    Connectivity is traced (not static) so that fracture can re-link a broken member's surface.
+
+    Attributes:
+        vertex_node: (V,) frame node each wall vertex follows, −1 for vertices of fixed walls.
+        vertex_offset: (V, dim) X⁰_M − X⁰_B, the vertex's offset from its node in the node's
+            reference frame (m), rotated with the node by eq. (24).
+        segment_element: (S,) element whose nodes receive a segment's load, −1 for fixed walls.
+        load: (nodes, ndof) the fluid's load on the frame in the last step (N, N·m).
+    """
+
+    vertex_node: Int[Array, " v"]
+    vertex_offset: Float[Array, "v d"]
+    segment_element: Int[Array, " s"]
+    load: Float[Array, "nodes ndof"]

@@ -1,0 +1,111 @@
+"""Library coupled scenes (paper §4): beam frames in water, 2D. Members are walls to the fluid
+(full-depth in 2D: no water passes a member) and feel the fluid's load."""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+
+from ..coupling.probes import InterfaceForce
+from ..frame import spec as fs
+from ..frame.probes import NodeDisplacement, NodeRotation
+from ..probes import Probe
+from ..scene import FluidBlock, FluidSpec, Polyline, Scene, WallSpec
+from ..sph.probes import CGIterations, KineticEnergy
+from .fluid import G, _dt
+
+
+def retaining_column(*, depth: float = 0.2, width: float = 0.2, dx: float = 0.01,
+                     thickness: float = 0.04, height: float | None = None, E: float = 1.0e12,
+                     nu: float = 0.3, rho: float = 1000.0, members: int = 4, dt: float | None = None,
+                     t_end: float = 0.3, dtype: str = "float64") -> Scene:
+    """Still water of ``depth`` H over ``width`` (m) held on its right by a cantilever column of
+    ``thickness`` d and ``height`` (default 1.5 H), fixed at its foot on the tank floor, dry on
+    the other side (2D, out-of-plane width 1 m). Probes ``base_shear`` (N) and ``base_moment``
+    (N·m about the foot; analytic in the rigid limit: ρ g H²/2 and ρ g H³/6 per metre), and
+    ``tip_dx`` (m). The column is ``members`` members of two elements each; ``E`` large is the
+    rigid limit, a smaller one bends it."""
+    height = height or 1.5 * depth
+    speed = 2.0 * math.sqrt(G * depth)
+    foot = (width + 0.5 * thickness, 0.0)
+    nodes = tuple((foot[0], height * k / members) for k in range(members + 1))
+    frame = fs.FrameSpec(
+        nodes=nodes, members=tuple(fs.Member(k, k + 1) for k in range(members)),
+        sections=(fs.Rectangle(b=1.0, d=thickness),),
+        materials=(fs.Material(E=E, nu=nu, sigma_y=1e30, rho=rho),),
+        supports=(fs.fixed(0, dim=2),), plasticity=False)
+    tank = Polyline(vertices=((0.0, height), (0.0, 0.0), (width + thickness + 4 * dx, 0.0)))
+    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0), (width, depth)),), dx=dx, expected_speed=speed)
+    probes = (
+        InterfaceForce(name="base_shear", component="fx"),
+        InterfaceForce(name="base_moment", component="moment", about=foot),
+        NodeDisplacement(name="tip_dx", node=members, component=0),
+        KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"),
+    )
+    margin = 3 * dx
+    return Scene(
+        name="retaining_column", dim=2, dt=dt or _dt(dx, speed, 0.9), t_end=t_end,
+        domain=((-margin, -margin), (width + thickness + 5 * dx + margin, height + margin)),
+        gravity=(0.0, -G), fluid=fluid, walls=WallSpec(polygons=(tank,)), frame=frame,
+        probes=probes, dtype=dtype,
+        params=dict(depth=depth, width=width, dx=dx, thickness=thickness, height=height, E=E,
+                    nu=nu, rho=rho, members=members, dt=dt, t_end=t_end),
+    )
+
+
+class Draft(Probe):
+    """Draft (m) of a floating beam: the still-water level, risen by the water the beam displaces
+    in a tank of ``tank_width`` (level = H + L·draft/W, the water's area conserved), above the
+    bottom face of the beam whose axis passes through ``node`` (flat: roll small)."""
+
+    node: int = eqx.field(static=True)
+    half_depth: float = eqx.field(static=True)
+    still_level: float = eqx.field(static=True)
+    covered_fraction: float = eqx.field(static=True)
+
+    def __call__(self, physics, model, state):
+        bottom = state.frame.x[self.node, 1] - self.half_depth
+        return (self.still_level - bottom) / (1.0 - self.covered_fraction)
+
+
+def floating_beam(*, depth: float = 0.3, tank_width: float = 0.9, length: float = 0.3,
+                  thickness: float = 0.1, rho: float = 491.0, E: float = 1.0e10, nu: float = 0.4,
+                  dx: float = 0.01, members: int = 2, damping: float = 0.0,
+                  dt: float | None = None, t_end: float = 2.0, dtype: str = "float64") -> Scene:
+    """A free timber beam (``rho`` 491 kg/m³, ``length`` × ``thickness``, out-of-plane width 1 m)
+    released with its bottom face on the surface of still water of ``depth`` in a tank of
+    ``tank_width`` (2D). It sinks in, heaves and settles at the draft (ρ_b/ρ_f)·thickness.
+    Probes ``draft`` (m), ``heave`` (m, the beam's middle node from its release height),
+    ``roll`` (rad, the middle node's rotation) and the ``interface_force`` on the beam."""
+    speed = 2.0 * math.sqrt(G * depth)
+    x0 = 0.5 * (tank_width - length)
+    y_axis = depth + 0.5 * thickness
+    nodes = tuple((x0 + length * k / members, y_axis) for k in range(members + 1))
+    mid = members // 2
+    frame = fs.FrameSpec(
+        nodes=nodes, members=tuple(fs.Member(k, k + 1) for k in range(members)),
+        sections=(fs.Rectangle(b=1.0, d=thickness),),
+        materials=(fs.Material(E=E, nu=nu, sigma_y=1e30, rho=rho),),
+        plasticity=False, rayleigh_mass=damping)
+    height = 2.0 * depth
+    tank = Polyline(vertices=((0.0, height), (0.0, 0.0), (tank_width, 0.0), (tank_width, height)))
+    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0), (tank_width, depth)),), dx=dx,
+                      expected_speed=speed)
+    probes = (
+        Draft(name="draft", node=mid, half_depth=0.5 * thickness, still_level=depth,
+              covered_fraction=length / tank_width),
+        NodeDisplacement(name="heave", node=mid, component=1),
+        NodeRotation(name="roll", node=mid),
+        InterfaceForce(name="interface_fy", component="fy"),
+        KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"),
+    )
+    margin = 3 * dx
+    return Scene(
+        name="floating_beam", dim=2, dt=dt or _dt(dx, speed, 0.9), t_end=t_end,
+        domain=((-margin, -margin), (tank_width + margin, height + margin)), gravity=(0.0, -G),
+        fluid=fluid, walls=WallSpec(polygons=(tank,)), frame=frame, probes=probes, dtype=dtype,
+        params=dict(depth=depth, tank_width=tank_width, length=length, thickness=thickness,
+                    rho=rho, E=E, nu=nu, dx=dx, members=members, damping=damping, dt=dt,
+                    t_end=t_end),
+    )

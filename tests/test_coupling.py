@@ -1,0 +1,208 @@
+"""Fluid–structure coupling in 2D (paper §4): member surfaces as walls (eq. (24)), the fluid's
+reaction to the nodes (eqs. (25)–(27)) and the CSS step."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxfsi as jf
+from jaxfsi.coupling import stage as coupling_stage
+from jaxfsi.coupling.surface2d import member_surfaces
+from jaxfsi.coupling.transfer import nodal_loads, place_walls
+from jaxfsi.coupling.types import CouplingModel, CouplingState
+from jaxfsi.frame import spec as fs
+from jaxfsi.frame.build import _mesh
+from jaxfsi.scenes.coupled import floating_beam, retaining_column
+from jaxfsi.sph.isph import WallLoads
+from jaxfsi.step import step
+from jaxfsi.walls.topology import Topology, polyline_walls
+
+RHO, G = 1000.0, 9.81
+
+
+def _frame(nodes, members, d=0.04, supports=()):
+    return fs.FrameSpec(nodes=nodes, members=tuple(fs.Member(a, b) for a, b in members),
+                        sections=(fs.Rectangle(b=0.5, d=d),),
+                        materials=(fs.Material(E=1e9, nu=0.3, sigma_y=1e30, rho=500.0),),
+                        supports=supports, plasticity=False)
+
+
+def _surfaces(frame, walls=()):
+    nodes, conn, member_of, _ = _mesh(frame, 2)
+    return member_surfaces(frame, nodes, conn, member_of, walls), nodes, conn
+
+
+def test_l_joint_is_one_outline_with_vertices_at_every_node():
+    """An L-joint is the union of its members' rectangles: one clockwise ring, no vertex inside a
+    member, a vertex beside every node on both faces, each following its nearest node."""
+    frame = _frame(((0.0, 0.0), (0.0, 1.0), (1.0, 1.0)), ((0, 1), (1, 2)))
+    surf, nodes, _ = _surfaces(frame)
+    (ring,) = surf.polylines
+    v = np.asarray(ring.vertices)
+    area = 0.5 * np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1])
+    assert ring.closed and area < 0  # clockwise: the fluid outside is on the left
+    assert abs(-area - 0.08) < 1e-12  # the union (the joint's square once), not the sum (0.0816)
+    # The mitred joint's outer and inner corners are vertices; its outer corner is not notched.
+    assert np.min(np.linalg.norm(v - [-0.02, 1.02], axis=1)) < 1e-12
+    assert np.min(np.linalg.norm(v - [0.02, 0.98], axis=1)) < 1e-12
+    # Every non-joint node has a vertex at ±d/2 on both faces, which follows that node.
+    for node, normal in ((0, (1, 0)), (3, (1, 0)), (4, (0, 1)), (2, (0, 1))):
+        for sign in (1, -1):
+            k = np.argmin(np.linalg.norm(v - (nodes[node] + sign * 0.02 * np.asarray(normal)), axis=1))
+            assert np.linalg.norm(v[k] - nodes[node] - sign * 0.02 * np.asarray(normal)) < 1e-12
+            assert surf.vertex_node[k] == node
+    assert np.all(surf.vertex_node >= 0) and np.all(surf.segment_element >= 0)
+
+
+def test_column_foot_is_spliced_into_the_floor():
+    """A column fixed on the floor joins the floor's polyline: floor → up the wet face → over the
+    top → down → floor, with fixed vertices where it meets the floor (a concave corner of one
+    polyline, not two overlapping walls)."""
+    frame = _frame(((0.5, 0.0), (0.5, 0.4)), ((0, 1),), supports=(fs.fixed(0, dim=2),))
+    floor = jf.Polyline(vertices=((0.0, 0.3), (0.0, 0.0), (1.0, 0.0)))
+    surf, _, _ = _surfaces(frame, (floor,))
+    (poly,) = surf.polylines
+    v = np.asarray(poly.vertices)
+    assert not poly.closed
+    np.testing.assert_allclose(v[:3], [[0.0, 0.3], [0.0, 0.0], [0.48, 0.0]], atol=1e-12)
+    np.testing.assert_allclose(v[-2:], [[0.52, 0.0], [1.0, 0.0]], atol=1e-12)
+    assert np.all(v[:, 1] >= -1e-12)  # nothing below the floor
+    fixed = surf.vertex_node < 0
+    assert fixed.tolist() == [True, True, True] + [False] * (len(v) - 5) + [True, True]
+    assert surf.segment_element.tolist()[:2] == [-1, -1] and surf.segment_element[-1] == -1
+    assert np.all(surf.segment_element[2:-1] >= 0)
+
+
+def test_bad_member_geometry_is_refused():
+    general = fs.GeneralSection(A=1e-3, Iy=1e-6, Iz=1e-6, J=1e-6, kappa=0.8, Zy=1e-5, Zz=1e-5, Zt=1e-5)
+    frame = fs.FrameSpec(nodes=((0.0, 0.0), (1.0, 0.0)), members=(fs.Member(0, 1),), sections=(general,),
+                         materials=(fs.Material(E=1e9, nu=0.3, sigma_y=1e30, rho=500.0),))
+    with pytest.raises(ValueError, match="GeneralSection"):
+        _surfaces(frame)
+    through = _frame(((-0.2, 0.5), (1.2, 0.5)), ((0, 1),))  # through both walls of a tank
+    tank = jf.Polyline(vertices=((0.0, 1.0), (0.0, 0.0), (1.0, 0.0), (1.0, 1.0)))
+    with pytest.raises(ValueError, match="crosses a wall"):
+        _surfaces(through, (tank,))
+
+
+def _beam_walls(theta=0.0):
+    """A free two-element beam's outline as walls, and its coupling state."""
+    frame = _frame(((0.0, 0.0), (1.0, 0.0)), ((0, 1),))
+    surf, nodes, conn = _surfaces(frame)
+    physics, walls = polyline_walls(Topology(jf.WallSpec(polygons=surf.polylines), 0.01),
+                                    candidate_capacity=4, slip=False, dtype=jnp.float64)
+    coupling = CouplingState(vertex_node=jnp.asarray(surf.vertex_node),
+                             vertex_offset=jnp.asarray(surf.vertex_offset),
+                             segment_element=jnp.asarray(surf.segment_element),
+                             load=jnp.zeros((3, 3)))
+    return physics, walls, coupling, jnp.asarray(nodes), jnp.asarray(conn)
+
+
+class _Frame(eqx.Module):
+    x: jax.Array
+    rot: jax.Array
+    v: jax.Array
+    a: jax.Array
+    conn: jax.Array
+
+
+def test_vertices_follow_their_nodes_rigidly():
+    """Eq. (24) and its rates: position, velocity and acceleration of a vertex equal the time
+    derivatives of x_B(t) + P(θ(t)) (X⁰_M − X⁰_B) for a node moving and spinning with
+    constant acceleration (central differences, h = 1e-5 s)."""
+    _, walls, coupling, nodes, conn = _beam_walls()
+    v0, a0 = jnp.array([0.3, -0.2, 0.7]), jnp.array([-1.0, 2.0, 3.0])
+
+    def frame_at(t):
+        q = jnp.concatenate([nodes, jnp.zeros((3, 1))], 1) + v0 * t + 0.5 * a0 * t**2
+        return _Frame(x=q[:, :2], rot=q[:, 2], v=jnp.broadcast_to(v0 + a0 * t, (3, 3)),
+                      a=jnp.broadcast_to(a0, (3, 3)), conn=conn)
+
+    t, h = 0.4, 1e-5
+    placed = [place_walls(coupling, frame_at(s), walls).vertices for s in (t - h, t, t + h)]
+    now = place_walls(coupling, frame_at(t), walls)
+    np.testing.assert_allclose(now.velocity, (placed[2] - placed[0]) / (2 * h), atol=1e-8)
+    np.testing.assert_allclose(now.acceleration, (placed[2] - 2 * placed[1] + placed[0]) / h**2, atol=2e-4)
+    offsets = np.linalg.norm(now.vertices - frame_at(t).x[coupling.vertex_node], axis=1)
+    np.testing.assert_allclose(offsets, np.linalg.norm(coupling.vertex_offset, axis=1), rtol=1e-12)
+
+
+def test_nodal_loads_balance_the_link_forces_exactly():
+    """Random link forces on a bent beam's segments and corners, at points on and past the axis
+    ends: the nodal forces sum to b × Σ f and their moments about the origin to b × Σ x × f, to
+    round-off (eqs. (25)–(27) with the full moment)."""
+    wphys, walls, coupling, nodes, conn = _beam_walls()
+    frame = _Frame(x=nodes.at[1, 1].add(0.05), rot=jnp.array([0.1, -0.2, 0.3]), v=jnp.zeros((3, 3)),
+                   a=jnp.zeros((3, 3)), conn=conn)
+    walls = place_walls(coupling, frame, walls)
+    key = jax.random.PRNGKey(0)
+    n_links = 64
+    k1, k2, k3 = jax.random.split(key, 3)
+    feature = jax.random.randint(k1, (n_links,), 0, wphys.n_features + 1)  # last = padding
+    force = jax.random.normal(k2, (n_links, 2))
+    point = jax.random.uniform(k3, (n_links, 2), minval=-0.3, maxval=1.3)
+    loads = WallLoads(force=None, moment=None, power=None, link_force=force, link_point=point,
+                      link_feature=feature)
+    width = 0.5
+    out = nodal_loads(coupling, CouplingModel(width=jnp.full(2, width)), frame, walls, loads, 3)
+    live = (feature < wphys.n_features)[:, None]
+    f_total = width * jnp.sum(jnp.where(live, force, 0.0), 0)
+    m_total = width * jnp.sum(jnp.where(live[:, 0], point[:, 0] * force[:, 1] - point[:, 1] * force[:, 0], 0.0))
+    np.testing.assert_allclose(jnp.sum(out[:, :2], 0), f_total, rtol=1e-12, atol=1e-12)
+    m_nodes = jnp.sum(frame.x[:, 0] * out[:, 1] - frame.x[:, 1] * out[:, 0] + out[:, 2])
+    np.testing.assert_allclose(m_nodes, m_total, rtol=1e-12, atol=1e-12)
+
+
+def test_retaining_column_rigid_limit():
+    """Still water of depth H against a rigid column, 20 particles over H: base shear ρ g H²/2
+    and base moment ρ g H³/6 (per metre of width) within 1 % at every saved frame after 0.02 s
+    (measured: +0.03 % and +0.07 %)."""
+    depth = 0.2
+    result = jf.run(retaining_column(depth=depth, dx=depth / 20, t_end=0.1), save_dt=0.02,
+                    progress=False)
+    assert int(result.state.errors) == 0
+    s = result.series
+    late = s["t"] > 0.015
+    shear = s["base_shear"][late] / (RHO * G * depth**2 / 2)
+    moment = -s["base_moment"][late] / (RHO * G * depth**3 / 6)  # the water turns it clockwise
+    assert np.all(np.abs(shear - 1.0) < 0.01), shear
+    assert np.all(np.abs(moment - 1.0) < 0.01), moment
+
+
+def test_interface_loads_balance_the_wall_forces_at_every_step():
+    """In a coupled step, the nodal loads the frame receives sum to the force the fluid exerts on
+    the member features (× b), and their moments about the origin likewise, to 1e-12 relative:
+    a floating beam, all of whose features are the member's."""
+    scene = floating_beam(dx=0.02, depth=0.2, tank_width=0.6, length=0.2, thickness=0.08)
+    physics, model, state = jf.build(scene)
+    run = jax.jit(lambda s: step(physics, model, s))
+    for _ in range(3):
+        before = state
+        state = run(state)
+        walls = state.walls
+        member = np.concatenate([np.asarray(state.coupling.segment_element) >= 0,
+                                 np.asarray(before.coupling.vertex_node) >= 0])
+        force = np.asarray(walls.force)[member]
+        origin = np.concatenate([np.asarray(before.walls.vertices)[np.asarray(walls.segments[:, 0])],
+                                 np.asarray(before.walls.vertices)])[member]
+        moment = np.asarray(walls.moment)[member] + origin[:, 0] * force[:, 1] - origin[:, 1] * force[:, 0]
+        load, x = np.asarray(state.coupling.load), np.asarray(before.frame.x)
+        np.testing.assert_allclose(load[:, :2].sum(0), force.sum(0), rtol=1e-12, atol=1e-12 * np.abs(force).sum())
+        m = np.sum(x[:, 0] * load[:, 1] - x[:, 1] * load[:, 0] + load[:, 2])
+        assert abs(m - moment.sum()) <= 1e-12 * np.sum(np.abs(moment)) + 1e-14
+
+
+def test_scenes_without_both_bodies_trace_no_coupling(monkeypatch):
+    """A fluid-only and a frame-only scene never trace a coupling stage."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a coupling stage was traced")
+
+    monkeypatch.setattr(coupling_stage, "frame_load", refuse)
+    monkeypatch.setattr(coupling_stage, "move_walls", refuse)
+    for scene in (jf.scenes.hydrostatic(dx=0.05), jf.scenes.cantilever(case="free_vibration")):
+        physics, model, state = jf.build(scene)
+        assert physics.coupling is None and state.coupling is None
+        jax.eval_shape(lambda s: step(physics, model, s), state)
