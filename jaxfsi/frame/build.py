@@ -12,6 +12,7 @@ from . import sections as sec
 from .asi_gauss import initial_points
 from .contact import ring_template
 from .fracture import critical_strains
+from .member_contact import CHUNK
 from .spec import FrameSpec
 from .types import ContactModel, ContactState, FractureModel, FrameModel, FramePhysics, FrameState
 from .validate import check_mechanism, check_spec
@@ -107,7 +108,7 @@ def _contact(spec, dim, member_of, L0, n_el, dtype):
         ring=a(pts), ring_normal=a(nrm), ring_mask=jnp.asarray(ok))
     pairs = region = 0
     if c.members:
-        pairs = c.pair_capacity or 4 * n_el
+        pairs = c.pair_capacity or -(-4 * n_el // CHUNK) * CHUNK  # default: whole chunks of the pair loop
         # stations reaching from the closest point past both sections' surfaces
         reach = 2.0 * max(float(np.max(np.linalg.norm(r[0], axis=1))) for r in rings) + d
         region = 2 * math.ceil(reach / d) + 1

@@ -22,6 +22,8 @@ import jax.numpy as jnp
 
 from .contact import _cross, _safe_norm, element_particles, friction_force, normal_force
 
+CHUNK = 8  # candidate slots evaluated together (vmap) inside one step of the loop over slots
+
 
 def closest_parameters(p, q):
     """Parameters (s, t) ∈ [0, 1]² of the closest points of segments p (2, dim) and q (2, dim)
@@ -79,7 +81,7 @@ def _pair(dim, n_r, x2, rot2, v2, frame2, ring2, ring_n2, ring_ok2, mass2, e, mu
                                                                                       f), (0, 1, 3))], -1)
         return jnp.stack([wa.T @ on_a, wb.T @ on_b])
 
-    return nodal(f_n[..., None] * normal + f_t), nodal(stab[..., None] * normal), jnp.sum(active)
+    return nodal(f_n[..., None] * normal + f_t), nodal(stab[..., None] * normal), jnp.sum(active).astype(jnp.int32)
 
 
 def _station_moment(dim, moment, axes):
@@ -93,10 +95,25 @@ def member_forces(fphys, fmodel, fstate, v_pred, pairs, valid, *, dt):
     m, cm = fmodel, fmodel.contact
     conn = fstate.conn[pairs]  # (c, 2 elements, 2 ends)
     mass = m.rho * m.A * m.L0 * m.mask
-    fn = jax.vmap(lambda *a: _pair(fphys.dim, fphys.contact_region, *a, cm.restitution, cm.friction,
-                                   cm.stabilisation_steps, cm.diameter, dt))
-    total, stab, count = fn(fstate.x[conn], fstate.rot[conn], v_pred[conn], m.frame0[pairs], cm.ring[pairs],
-                            cm.ring_normal[pairs], cm.ring_mask[pairs], mass[pairs])
+    args = (fstate.x[conn], fstate.rot[conn], v_pred[conn], m.frame0[pairs], cm.ring[pairs], cm.ring_normal[pairs],
+            cm.ring_mask[pairs], mass[pairs])
+    consts = (cm.restitution, cm.friction, cm.stabilisation_steps, cm.diameter, dt)
+    pair = jax.vmap(lambda *a: _pair(fphys.dim, fphys.contact_region, *a, *consts))
+    chunk = CHUNK if pairs.shape[0] % CHUNK == 0 else pairs.shape[0]
+    n_chunks = pairs.shape[0] // chunk
+    shape = (chunk, 2, 2, fphys.ndof)
+
+    def one(slot):
+        ok, a = slot
+        # the broad phase packs the candidates first: a chunk of empty slots skips its particle
+        # pairs (the capacity is sized for the worst step); under vmap the cond becomes a select
+        return jax.lax.cond(jnp.any(ok), lambda a: pair(*a),
+                            lambda a: (jnp.zeros(shape, a[0].dtype), jnp.zeros(shape, a[0].dtype),
+                                       jnp.zeros(chunk, jnp.int32)), a)
+
+    split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
+    total, stab, count = jax.lax.map(one, (split(valid), jax.tree.map(split, args)))
+    total, stab, count = (a.reshape((-1,) + a.shape[2:]) for a in (total, stab, count))
     count = jnp.where(valid, count, 0)
     # (20) divides by the number of contact points. An element touching several others (a beam
     # across two elements of another member) would take a full impulse from each pair, so each pair

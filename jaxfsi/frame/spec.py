@@ -167,7 +167,7 @@ class Contact:
     and a stabilising force pushes penetrated particles out at a speed of at most
     penetration / (``stabilisation_steps`` Δt). With ``members`` the members also touch each other
     (elements that share a node never do); ``pair_capacity`` candidate element pairs are kept per
-    step (default 4 per element); more set ``ErrorBit.CONTACT_OVERFLOW``.
+    step (default 4 per element, rounded up to a multiple of 8); more set ``ErrorBit.CONTACT_OVERFLOW``.
     """
 
     walls: tuple[HalfPlane, ...] = ()
