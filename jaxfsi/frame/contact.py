@@ -142,8 +142,8 @@ def to_nodes(dim, f, arm, w):
 
 def forces(fphys, fmodel, fstate, *, dt):
     """All contact forces on the frame for the step from t to t + Δt, as nodal forces and moments
-    (N, N·m): (total, stabilising part, contact state with the pair count and the smallest wall
-    gap (its work fields are left for :func:`book`), error bits). Walls and member–member contact
+    (N, N·m): (total, stabilising part, contact state with the pair count and the smallest gap to
+    a wall or between members (its work fields are left for :func:`book`), error bits). Walls and member–member contact
     are traced only where the scene has them."""
     from . import broadphase, member_contact  # they build on this module's particles
 
@@ -159,8 +159,8 @@ def forces(fphys, fmodel, fstate, *, dt):
         travel = 2.0 * dt * _safe_norm(v_pred[:, : fphys.dim])  # margin for the step's acceleration
         cand, valid, count = broadphase.candidate_pairs(fstate.x, fstate.conn, fmodel.mask, reach, travel,
                                                         fphys.contact_pairs)
-        f_m, s_m, n_m = member_contact.member_forces(fphys, fmodel, fstate, v_pred, cand, valid, dt=dt)
-        total, stab, pairs = total + f_m, stab + s_m, pairs + n_m
+        f_m, s_m, n_m, gap_m = member_contact.member_forces(fphys, fmodel, fstate, v_pred, cand, valid, dt=dt)
+        total, stab, pairs, min_gap = total + f_m, stab + s_m, pairs + n_m, jnp.minimum(min_gap, gap_m)
         errors = flag(count > fphys.contact_pairs, ErrorBit.CONTACT_OVERFLOW)
     state = ContactState(force=zero, stabilising=zero, work=jnp.zeros((), dtype),
                          stabilisation_work=jnp.zeros((), dtype), pairs=pairs, min_gap=min_gap)

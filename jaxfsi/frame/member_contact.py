@@ -49,7 +49,8 @@ def _region_weights(center, length, n_r: int, spacing):
 def _pair(dim, n_r, x2, rot2, v2, frame2, ring2, ring_n2, ring_ok2, mass2, e, mu, k_s, d_c, dt):
     """Nodal contact forces on the two elements of one pair, each particle pair at its full
     impulse (before the division of (20)): (2 elements, 2 ends, ndof) for the total and for the
-    stabilising part, and the number of active particle pairs."""
+    stabilising part, the number of active particle pairs and the smallest gap between facing
+    particles (m, inf when none face each other)."""
     s_c, t_c = jax.lax.stop_gradient(closest_parameters(x2[0], x2[1]))
     sides = []
     for k, centre in enumerate((s_c, t_c)):
@@ -81,7 +82,9 @@ def _pair(dim, n_r, x2, rot2, v2, frame2, ring2, ring_n2, ring_ok2, mass2, e, mu
                                                                                       f), (0, 1, 3))], -1)
         return jnp.stack([wa.T @ on_a, wb.T @ on_b])
 
-    return nodal(f_n[..., None] * normal + f_t), nodal(stab[..., None] * normal), jnp.sum(active).astype(jnp.int32)
+    facing_real = oka[ex[:2] + (None, None)] & okb[(None, None) + ey[2:]] & facing
+    return (nodal(f_n[..., None] * normal + f_t), nodal(stab[..., None] * normal), jnp.sum(active).astype(jnp.int32),
+            jnp.min(jnp.where(facing_real, gap, jnp.inf)))
 
 
 def _station_moment(dim, moment, axes):
@@ -90,8 +93,9 @@ def _station_moment(dim, moment, axes):
 
 
 def member_forces(fphys, fmodel, fstate, v_pred, pairs, valid, *, dt):
-    """Member–member contact forces (nodes, ndof) for the step, total and stabilising part, and the
-    number of active particle pairs, over the candidate ``pairs`` (c, 2) with ``valid`` (c,)."""
+    """Member–member contact forces (nodes, ndof) for the step, total and stabilising part, the
+    number of active particle pairs and the smallest surface gap between members (m), over the
+    candidate ``pairs`` (c, 2) with ``valid`` (c,)."""
     m, cm = fmodel, fmodel.contact
     conn = fstate.conn[pairs]  # (c, 2 elements, 2 ends)
     mass = m.rho * m.A * m.L0 * m.mask
@@ -109,11 +113,11 @@ def member_forces(fphys, fmodel, fstate, v_pred, pairs, valid, *, dt):
         # pairs (the capacity is sized for the worst step); under vmap the cond becomes a select
         return jax.lax.cond(jnp.any(ok), lambda a: pair(*a),
                             lambda a: (jnp.zeros(shape, a[0].dtype), jnp.zeros(shape, a[0].dtype),
-                                       jnp.zeros(chunk, jnp.int32)), a)
+                                       jnp.zeros(chunk, jnp.int32), jnp.full(chunk, jnp.inf, a[0].dtype)), a)
 
     split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
-    total, stab, count = jax.lax.map(one, (split(valid), jax.tree.map(split, args)))
-    total, stab, count = (a.reshape((-1,) + a.shape[2:]) for a in (total, stab, count))
+    total, stab, count, gap = jax.lax.map(one, (split(valid), jax.tree.map(split, args)))
+    total, stab, count, gap = (a.reshape((-1,) + a.shape[2:]) for a in (total, stab, count, gap))
     count = jnp.where(valid, count, 0)
     # (20) divides by the number of contact points. An element touching several others (a beam
     # across two elements of another member) would take a full impulse from each pair, so each pair
@@ -124,4 +128,5 @@ def member_forces(fphys, fmodel, fstate, v_pred, pairs, valid, *, dt):
     keep = (valid[:, None, None, None], scale.astype(fstate.x.dtype)[:, None, None, None])
     zero = jnp.zeros((fphys.n_nodes, fphys.ndof), fstate.x.dtype)
     return (zero.at[conn].add(jnp.where(keep[0], total * keep[1], 0.0)),
-            zero.at[conn].add(jnp.where(keep[0], stab * keep[1], 0.0)), jnp.sum(count).astype(jnp.int32))
+            zero.at[conn].add(jnp.where(keep[0], stab * keep[1], 0.0)), jnp.sum(count).astype(jnp.int32),
+            jnp.min(jnp.where(valid, gap, jnp.inf)))

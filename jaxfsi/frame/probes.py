@@ -78,8 +78,8 @@ class CenterVelocity(Probe):
 
 
 class ContactGap(Probe):
-    """The smallest surface gap (m) of any contact particle to a wall at the start of the last step
-    (negative when penetrated)."""
+    """The smallest surface gap (m) of any contact particle to a wall or to another member at the
+    start of the last step (negative when penetrated)."""
 
     def __call__(self, physics, model, state):
         return state.frame.contact.min_gap

@@ -87,8 +87,8 @@ class ContactState(eqx.Module):
     step, so their work is force · Δ exactly); ``stabilising``: the part of ``force`` from the
     stabilising term; ``work``, ``stabilisation_work``: their accumulated work (J; both are part of
     ``FrameState.external_work``); ``pairs``: active particle–wall pairs of the last step;
-    ``min_gap``: the smallest surface gap to a wall at the start of the last step (m, < 0 when
-    penetrated).
+    ``min_gap``: the smallest surface gap to a wall, or between facing contact particles of two
+    candidate members, at the start of the last step (m, < 0 when penetrated).
     """
 
     force: Float[Array, "nodes ndof"]

@@ -1,5 +1,5 @@
 """Library frame scenes: a cantilever, a simple beam, a portal frame, the paper's two-story frame
-(Table 2), free beams in contact (``beam_drop``, ``beam_slide``, ``beam_collision``) and a breaking
+(Table 2), free beams in contact (``beam_drop``, ``beam_slide``, ``beam_collision``, ``beam_pile``) and a breaking
 cantilever (``cantilever_break``). Each returns
 a :class:`jaxfsi.scene.Scene` whose ``frame`` is a :class:`jaxfsi.frame.FrameSpec`; all
 parameters are keyword-only, SI units."""
@@ -290,3 +290,31 @@ def cantilever_break(*, dim=2, length=1.0, depth=0.05, width=0.05, members=2, el
     probes = (NodeDisplacement(name="tip_dy", node=members, component=1), CenterVelocity(name="vy", component=1),
               Fractures(name="fractures"))
     return _scene("cantilever_break", dim, frame, dt, duration, probes, params, dtype)
+
+
+def beam_pile(*, dim=2, beams=3, length=1.0, depth=0.1, width=0.1, spacing=0.2, shift=0.3, tilt=0.05,
+              restitution=0.15, friction=0.3, particle_diameter=0.02, elements_per_member=2, E=7.93e7, nu=0.4,
+              sigma_y=5.98e5, rho=491.0, dt=5.0e-4, duration=2.0, plasticity=False, dtype="float64"):
+    """``beams`` free timber beams dropped from rest onto the floor y = 0 and onto each other:
+    beam k's centre at height (k + 1) ``spacing`` m, shifted along x by k ``shift`` m and turned by
+    (−1)ᵏ ``tilt`` rad. Floor and member–member contact (paper §3(2)). Probes: the smallest gap
+    ``min_gap`` (walls and members), the active contact pairs and the centre-of-mass velocity."""
+    nodes, members = [], []
+    half = 0.5 * length
+    for k in range(beams):
+        a = (-1) ** k * tilt
+        c, s = math.cos(a), math.sin(a)
+        xc, yc = k * shift, (k + 1) * spacing
+        nodes += [_point(dim, xc - half * c, yc - half * s), _point(dim, xc + half * c, yc + half * s)]
+        members.append(fs.Member(2 * k, 2 * k + 1))
+    floor = fs.HalfPlane(point=_point(dim, 0.0, 0.0), normal=_point(dim, 0.0, 1.0))
+    frame = fs.FrameSpec(
+        nodes=tuple(nodes), members=tuple(members), sections=(fs.Rectangle(b=width, d=depth),),
+        materials=(fs.Material(E=E, nu=nu, sigma_y=sigma_y, rho=rho),), analysis="dynamic",
+        elements_per_member=elements_per_member, plasticity=plasticity,
+        contact=fs.Contact(walls=(floor,), members=True, restitution=restitution, friction=friction,
+                           particle_diameter=particle_diameter))
+    params = dict(dim=dim, beams=beams, length=length, depth=depth, width=width, spacing=spacing, shift=shift,
+                  tilt=tilt, restitution=restitution, friction=friction, particle_diameter=particle_diameter, E=E,
+                  nu=nu, sigma_y=sigma_y, rho=rho)
+    return _scene("beam_pile", dim, frame, dt, duration, _contact_probes(), params, dtype)

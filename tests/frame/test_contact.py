@@ -173,6 +173,8 @@ def test_collision_conserves_momentum(dim, tilt, mu):
     assert int(err) == 0
     pairs = np.asarray(hist.contact.pairs)
     assert pairs.max() > 0 and pairs[-10:].max() == 0  # they touched, then separated
+    gap = np.asarray(hist.contact.min_gap)
+    assert np.min(gap) > -0.1 * scene.params["particle_diameter"]  # no penetration beyond 10 % of d_c
     p, lz = _momenta(ph, mo, st, hist)
     p0 = float(st.kinetic) * 2.0 / 1.0  # m v with v = 1 m/s: twice the kinetic energy
     assert np.max(np.abs(p - p[:1])) < 1e-10 * p0
