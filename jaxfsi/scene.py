@@ -115,11 +115,20 @@ class CouplingSpec:
     as the last frame step left it, the fluid's reaction on the member surfaces goes to the frame
     as nodal loads, the frame steps, and the member surfaces move with it.
 
+    A single pass is unstable once the fluid's added mass outweighs a light or soft structure
+    (the added-mass ratio decides, not the density ratio; README, "Coupling"): ``iterations`` > 1
+    repeats the fluid step with the members moving towards the frame's latest prediction and
+    relaxes the load between passes (Aitken), at the cost of one fluid step per pass.
+
     Attributes:
         frame_substeps: frame steps of Δt/k per fluid step (k ≥ 1).
+        iterations: fluid passes per step (1: CSS).
+        relaxation: relaxation factor of the first iterated pass, in (0, 1] (Aitken's after).
     """
 
     frame_substeps: int = 1
+    iterations: int = 1
+    relaxation: float = 0.5
 
 
 @dataclasses.dataclass(frozen=True)

@@ -53,9 +53,17 @@ def step(physics, model, state):
         with jax.named_scope("neighbours"):
             nbrs, bit = fluid_stage.update_neighbours(physics, state)
             errors = errors | bit
-        with jax.named_scope("fluid_isph"):
-            out = fluid_stage.fluid_step(physics, model, state, nbrs)
-            errors = errors | out.errors
+        if physics.coupling is None:
+            with jax.named_scope("fluid_isph"):
+                out = fluid_stage.fluid_step(physics, model, state, nbrs)
+        else:  # the fluid, its load on the members and the frame, once (CSS) or to a fixed point
+            with jax.named_scope("coupling_fluid_and_frame"):
+                out, frame, load, bit, residual = coupling_stage.fluid_and_frame(
+                    physics, model, state, nbrs, fluid_stage.fluid_step, _frame_steps)
+                errors = errors | bit
+                state = eqx.tree_at(lambda s: (s.frame, s.coupling.load, s.coupling.residual),
+                                    state, (frame, load, residual))
+        errors = errors | out.errors
         fluid = eqx.tree_at(
             lambda f: (f.x, f.v, f.p, f.rho, f.surface, f.cg_iterations, f.cg_residual),
             state.fluid,
@@ -78,14 +86,9 @@ def step(physics, model, state):
                 lambda s: s.energy, state, energy.update(physics, model, state, power * dt)
             )
 
-    if physics.frame is not None:
-        external = None
-        if physics.coupling is not None:
-            with jax.named_scope("coupling_fluid_to_frame"):
-                external = coupling_stage.frame_load(physics, model, state, out.loads)
-                state = eqx.tree_at(lambda s: s.coupling.load, state, external)
+    if physics.frame is not None and physics.coupling is None:
         with jax.named_scope("frame_newmark"):
-            frame, bit = _frame_steps(physics, model, state, external)
+            frame, bit = _frame_steps(physics, model, state, None)
             errors = errors | bit
             state = eqx.tree_at(lambda s: s.frame, state, frame)
 

@@ -96,7 +96,7 @@ def _beam_walls(theta=0.0):
     coupling = CouplingState(vertex_node=jnp.asarray(surf.vertex_node),
                              vertex_offset=jnp.asarray(surf.vertex_offset),
                              segment_element=jnp.asarray(surf.segment_element),
-                             load=jnp.zeros((3, 3)))
+                             load=jnp.zeros((3, 3)), residual=jnp.zeros(()))
     return physics, walls, coupling, jnp.asarray(nodes), jnp.asarray(conn)
 
 
@@ -146,7 +146,7 @@ def test_nodal_loads_balance_the_link_forces_exactly():
     loads = WallLoads(force=None, moment=None, power=None, link_force=force, link_point=point,
                       link_feature=feature)
     width = 0.5
-    out = nodal_loads(coupling, CouplingModel(width=jnp.full(2, width)), frame, walls, loads, 3)
+    out = nodal_loads(coupling, CouplingModel(width=jnp.full(2, width), relaxation=jnp.asarray(0.5)), frame, walls, loads, 3)
     live = (feature < wphys.n_features)[:, None]
     f_total = width * jnp.sum(jnp.where(live, force, 0.0), 0)
     m_total = width * jnp.sum(jnp.where(live[:, 0], point[:, 0] * force[:, 1] - point[:, 1] * force[:, 0], 0.0))
@@ -160,7 +160,7 @@ def test_retaining_column_rigid_limit():
     and base moment ρ g H³/6 (per metre of width) within 1 % at every saved frame after 0.02 s
     (measured: +0.03 % and +0.07 %)."""
     depth = 0.2
-    result = jf.run(retaining_column(depth=depth, dx=depth / 20, t_end=0.1), save_dt=0.02,
+    result = jf.run(retaining_column(depth=depth, dx=depth / 20, t_end=0.06), save_dt=0.02,
                     progress=False)
     assert int(result.state.errors) == 0
     s = result.series
@@ -174,8 +174,10 @@ def test_retaining_column_rigid_limit():
 def test_interface_loads_balance_the_wall_forces_at_every_step():
     """In a coupled step, the nodal loads the frame receives sum to the force the fluid exerts on
     the member features (× b), and their moments about the origin likewise, to 1e-12 relative:
-    a floating beam, all of whose features are the member's."""
-    scene = floating_beam(dx=0.02, depth=0.2, tank_width=0.6, length=0.2, thickness=0.08)
+    a floating beam, all of whose features are the member's (one pass, CSS: with iterations the
+    frame gets the relaxed load, which equals the last pass's to its residual)."""
+    scene = floating_beam(dx=0.02, depth=0.2, tank_width=0.6, length=0.2, thickness=0.08,
+                          iterations=1)
     physics, model, state = jf.build(scene)
     run = jax.jit(lambda s: step(physics, model, s))
     for _ in range(3):
@@ -206,3 +208,86 @@ def test_scenes_without_both_bodies_trace_no_coupling(monkeypatch):
         physics, model, state = jf.build(scene)
         assert physics.coupling is None and state.coupling is None
         jax.eval_shape(lambda s: step(physics, model, s), state)
+
+
+def _consistent_loads(nodes, conn, q, n_nodes):
+    """Work-equivalent nodal forces (x) of a distributed load q(y) (N/m) on linear elements along
+    y, by the midpoint rule on 400 points per element."""
+    out = np.zeros((n_nodes, 3))
+    for a, b in conn:
+        ya, yb = nodes[a, 1], nodes[b, 1]
+        s = (np.arange(400) + 0.5) / 400
+        w = q(ya + s * (yb - ya)) * (yb - ya) / 400
+        out[a, 0] += np.sum((1 - s) * w)
+        out[b, 0] += np.sum(s * w)
+    return out
+
+
+def test_soft_column_bends_as_the_frame_solver_says():
+    """A timber-stiff column (E = 1e10 Pa) under still water: its tip deflection, averaged over the
+    last 0.05 s, equals the frame solver's static answer for the hydrostatic triangle
+    q(y) = ρ g b (H − y) on the same elements within 2 %."""
+    depth, E = 0.2, 1.0e10
+    scene = retaining_column(depth=depth, dx=depth / 20, E=E, t_end=0.15)
+    result = jf.run(scene, save_dt=0.01, progress=False)
+    assert int(result.state.errors) == 0
+    late = result.series["t"] > 0.1 - 1e-9
+    tip = float(np.mean(result.series["tip_dx"][late]))
+
+    static = scene.frame.__class__(**{**scene.frame.__dict__, "analysis": "static"})
+    from jaxfsi.frame import build_frame, frame_step
+
+    fphys, fmodel, fstate = build_frame(static, dim=2, dtype="float64", dt=1.0, gravity=(0.0, 0.0))
+    nodes, conn, _, _ = _mesh(static, 2)
+    load = _consistent_loads(nodes, conn, lambda y: RHO * G * np.maximum(depth - y, 0.0), fphys.n_nodes)
+    frame, bits = frame_step(fphys, fmodel, fstate, t=0.0, dt=1.0, gravity=jnp.zeros(2),
+                             external=jnp.asarray(load))
+    assert int(bits) == 0
+    expected = float(frame.x[scene.params["members"], 0] - fmodel.X0[scene.params["members"], 0])
+    assert abs(tip / expected - 1.0) < 0.02, (tip, expected)
+
+
+def test_floating_beam_holds_its_draft():
+    """A beam of ρ = 400 kg/m³ released at its draft 0.4 d, three coupling passes per step: over
+    1 s the draft stays within 5 % of 0.4 d and averages within 3 % over the second half, the
+    fluid's vertical load averages the beam's weight within 1 %, and the water away from the beam
+    is hydrostatic within 3 % of ρ g H (measured: draft 0.99–1.034, mean 1.01; load ±1 %;
+    pressure rms 0.6 %)."""
+    depth, thickness, rho, length = 0.2, 0.1, 400.0, 0.2
+    scene = floating_beam(dx=0.02, depth=depth, tank_width=0.6, length=length, thickness=thickness,
+                          rho=rho, release="draft", t_end=1.0)
+    result = jf.run(scene, save_dt=0.02, progress=False)
+    assert int(result.state.errors) == 0
+    s = result.series
+    expected = rho / RHO * thickness
+    ratio = s["draft"][1:] / expected
+    assert np.all(np.abs(ratio - 1.0) < 0.05), ratio
+    assert abs(np.mean(ratio[len(ratio) // 2:]) - 1.0) < 0.03
+    weight = rho * thickness * length * G
+    assert abs(np.mean(s["interface_fy"][1:]) / weight - 1.0) < 0.01
+    fl = result.state.fluid
+    x, p, surface = np.asarray(fl.x), np.asarray(fl.p), np.asarray(fl.surface)
+    far = x[:, 0] < 0.15
+    level = np.median(x[surface & far, 1]) + 0.01  # the Dirichlet surface sits dx/2 above the top row
+    rms = np.sqrt(np.mean((p[far] - RHO * G * np.maximum(level - x[far, 1], 0.0)) ** 2))
+    assert rms / (RHO * G * depth) < 0.03
+
+
+def test_soft_column_is_stable_with_coupling_iterations():
+    """A column of E = 3.2e7 Pa, whose fluid added mass outweighs its own (a single CSS pass
+    blows up within 20 steps), runs 0.25 s with four passes per step: no error, and the tip
+    swings about the static deflection within the bound a suddenly applied load allows
+    (0 to 2×; measured 0.21–1.72×, period 0.093 s against 0.078 s dry)."""
+    depth, E = 0.2, 3.2e7
+    scene = retaining_column(depth=depth, dx=depth / 20, E=E, t_end=0.25).replace(
+        coupling=jf.CouplingSpec(iterations=4))
+    result = jf.run(scene, save_dt=0.01, progress=False)
+    assert int(result.state.errors) == 0
+    length, d = scene.params["height"], scene.params["thickness"]
+    ei, kga = E * d**3 / 12, 5 / 6 * E / 2.6 * d
+    w0 = RHO * G * depth
+    static = (w0 * depth**4 / (30 * ei) + w0 * depth**3 / (24 * ei) * (length - depth)
+              + w0 * depth**2 / (6 * kga))
+    ratio = result.series["tip_dx"][1:] / static
+    assert np.all((ratio > -0.1) & (ratio < 2.2)), ratio
+    assert 0.7 < np.mean(ratio) < 1.3

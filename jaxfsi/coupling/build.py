@@ -22,6 +22,12 @@ def coupled_walls(scene: Scene) -> tuple[WallSpec, MemberSurfaces]:
     if scene.coupling.frame_substeps < 1:
         raise ValueError(f"Scene.coupling.frame_substeps = {scene.coupling.frame_substeps}: give "
                          "k ≥ 1 frame steps per fluid step")
+    if scene.coupling.iterations < 1:
+        raise ValueError(f"Scene.coupling.iterations = {scene.coupling.iterations}: give ≥ 1 fluid "
+                         "passes per step (1 is the CSS scheme)")
+    if not 0.0 < scene.coupling.relaxation <= 1.0:
+        raise ValueError(f"Scene.coupling.relaxation = {scene.coupling.relaxation}: give a factor "
+                         "in (0, 1]")
     nodes, conn, member_of, _ = _mesh(scene.frame, scene.dim)
     fixed = () if scene.walls is None else scene.walls.polygons
     surfaces = member_surfaces(scene.frame, nodes, conn, member_of, fixed)
@@ -43,7 +49,10 @@ def build_coupling(scene: Scene, surfaces: MemberSurfaces, frame_phys, frame_sta
         vertex_offset=jnp.asarray(surfaces.vertex_offset, dtype),
         segment_element=jnp.asarray(surfaces.segment_element),
         load=jnp.zeros((frame_phys.n_nodes, frame_phys.ndof), dtype),
+        residual=jnp.zeros((), dtype),
     )
-    cphys = CouplingPhysics(frame_substeps=int(scene.coupling.frame_substeps))
-    cmodel = CouplingModel(width=jnp.asarray(width, dtype))
+    cphys = CouplingPhysics(frame_substeps=int(scene.coupling.frame_substeps),
+                            iterations=int(scene.coupling.iterations))
+    cmodel = CouplingModel(width=jnp.asarray(width, dtype),
+                           relaxation=jnp.asarray(scene.coupling.relaxation, dtype))
     return cphys, cmodel, cstate, place_walls(cstate, frame_state, walls_state)

@@ -12,9 +12,12 @@ class CouplingPhysics(eqx.Module):
     Attributes:
         frame_substeps: frame steps of Δt/k per fluid step (CSS with sub-cycling; k = 1 is the
             paper's scheme).
+        iterations: fluid passes per step (1: CSS; more: fixed-point iterations on the
+            interface load with Aitken relaxation, ``coupling.stage.fluid_and_frame``).
     """
 
     frame_substeps: int = eqx.field(static=True)
+    iterations: int = eqx.field(static=True)
 
 
 
@@ -24,10 +27,11 @@ class CouplingModel(eqx.Module):
     Attributes:
         width: (elements,) out-of-plane width b of each element's section (m; 2D only: the fluid's
             forces are per unit depth, a member receives them times b).
+        relaxation: the first relaxation factor of the iterated coupling (Aitken's thereafter).
     """
 
     width: Float[Array, " el"]
-
+    relaxation: Float[Array, ""]
 
 
 class CouplingState(eqx.Module):
@@ -41,9 +45,11 @@ class CouplingState(eqx.Module):
             reference frame (m), rotated with the node by eq. (24).
         segment_element: (S,) element whose nodes receive a segment's load, −1 for fixed walls.
         load: (nodes, ndof) the fluid's load on the frame in the last step (N, N·m).
+        residual: the last pass's interface residual |F − F̃| / |F̃| (0 without iterations).
     """
 
     vertex_node: Int[Array, " v"]
     vertex_offset: Float[Array, "v d"]
     segment_element: Int[Array, " s"]
     load: Float[Array, "nodes ndof"]
+    residual: Float[Array, ""]

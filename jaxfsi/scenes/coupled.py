@@ -11,7 +11,7 @@ from ..coupling.probes import InterfaceForce
 from ..frame import spec as fs
 from ..frame.probes import NodeDisplacement, NodeRotation
 from ..probes import Probe
-from ..scene import FluidBlock, FluidSpec, Polyline, Scene, WallSpec
+from ..scene import CouplingSpec, FluidBlock, FluidSpec, Polyline, Scene, WallSpec
 from ..sph.probes import CGIterations, KineticEnergy
 from .fluid import G, _dt
 
@@ -55,9 +55,10 @@ def retaining_column(*, depth: float = 0.2, width: float = 0.2, dx: float = 0.01
 
 
 class Draft(Probe):
-    """Draft (m) of a floating beam: the still-water level, risen by the water the beam displaces
-    in a tank of ``tank_width`` (level = H + L·draft/W, the water's area conserved), above the
-    bottom face of the beam whose axis passes through ``node`` (flat: roll small)."""
+    """Draft (m) of a floating beam: the water level, which rises by L·draft/W as a beam of
+    length L displaces water in a tank of width W (the water's area is conserved; ``still_level``
+    is where it would stand with nothing displaced), above the bottom face of the beam whose axis
+    passes through ``node`` (flat: roll small)."""
 
     node: int = eqx.field(static=True)
     half_depth: float = eqx.field(static=True)
@@ -72,15 +73,26 @@ class Draft(Probe):
 def floating_beam(*, depth: float = 0.3, tank_width: float = 0.9, length: float = 0.3,
                   thickness: float = 0.1, rho: float = 491.0, E: float = 1.0e10, nu: float = 0.4,
                   dx: float = 0.01, members: int = 2, damping: float = 0.0,
-                  dt: float | None = None, t_end: float = 2.0, dtype: str = "float64") -> Scene:
+                  release: str = "surface", iterations: int = 3, dt: float | None = None,
+                  t_end: float = 2.0, dtype: str = "float64") -> Scene:
     """A free timber beam (``rho`` 491 kg/m³, ``length`` × ``thickness``, out-of-plane width 1 m)
-    released with its bottom face on the surface of still water of ``depth`` in a tank of
-    ``tank_width`` (2D). It sinks in, heaves and settles at the draft (ρ_b/ρ_f)·thickness.
+    in still water of ``depth`` in a tank of ``tank_width`` (2D), released with its bottom face
+    on the surface (``release="surface"``: it sinks in, heaves and settles) or at its draft
+    (``"draft"``, the water it displaces carved out: it should stay). The draft is
+    (ρ_b/ρ_f)·thickness. ``damping`` is a mass-proportional Rayleigh factor on the beam (1/s).
+    ``iterations`` fluid passes per step (``CouplingSpec``): the beam's added mass in heave is
+    several times its own, and a single pass (CSS) lets it sink into the water it has not yet
+    pushed away, which the wall guard stops with impulsive kicks (measured: the draft jumped by
+    up to 17 % every 0.25 s at dx = 0.02; with three passes it stays within 3.5 %).
     Probes ``draft`` (m), ``heave`` (m, the beam's middle node from its release height),
-    ``roll`` (rad, the middle node's rotation) and the ``interface_force`` on the beam."""
+    ``roll`` (rad, the middle node's rotation) and ``interface_fy``, the fluid's vertical load
+    on the beam (N)."""
+    if release not in ("surface", "draft"):
+        raise ValueError(f"floating_beam: release={release!r}; give 'surface' or 'draft'")
     speed = 2.0 * math.sqrt(G * depth)
     x0 = 0.5 * (tank_width - length)
-    y_axis = depth + 0.5 * thickness
+    sunk = rho / 1000.0 * thickness if release == "draft" else 0.0
+    y_axis = depth + 0.5 * thickness - sunk
     nodes = tuple((x0 + length * k / members, y_axis) for k in range(members + 1))
     mid = members // 2
     frame = fs.FrameSpec(
@@ -93,8 +105,8 @@ def floating_beam(*, depth: float = 0.3, tank_width: float = 0.9, length: float 
     fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0), (tank_width, depth)),), dx=dx,
                       expected_speed=speed)
     probes = (
-        Draft(name="draft", node=mid, half_depth=0.5 * thickness, still_level=depth,
-              covered_fraction=length / tank_width),
+        Draft(name="draft", node=mid, half_depth=0.5 * thickness,
+              still_level=depth - length * sunk / tank_width, covered_fraction=length / tank_width),
         NodeDisplacement(name="heave", node=mid, component=1),
         NodeRotation(name="roll", node=mid),
         InterfaceForce(name="interface_fy", component="fy"),
@@ -104,8 +116,9 @@ def floating_beam(*, depth: float = 0.3, tank_width: float = 0.9, length: float 
     return Scene(
         name="floating_beam", dim=2, dt=dt or _dt(dx, speed, 0.9), t_end=t_end,
         domain=((-margin, -margin), (tank_width + margin, height + margin)), gravity=(0.0, -G),
-        fluid=fluid, walls=WallSpec(polygons=(tank,)), frame=frame, probes=probes, dtype=dtype,
+        fluid=fluid, walls=WallSpec(polygons=(tank,)), frame=frame,
+        coupling=CouplingSpec(iterations=iterations), probes=probes, dtype=dtype,
         params=dict(depth=depth, tank_width=tank_width, length=length, thickness=thickness,
-                    rho=rho, E=E, nu=nu, dx=dx, members=members, damping=damping, dt=dt,
-                    t_end=t_end),
+                    rho=rho, E=E, nu=nu, dx=dx, members=members, damping=damping,
+                    release=release, iterations=iterations, dt=dt, t_end=t_end),
     )
