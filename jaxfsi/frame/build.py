@@ -10,7 +10,7 @@ import numpy as np
 
 from . import sections as sec
 from .asi_gauss import initial_points
-from .contact import ring_template
+from .contact import cap_template, ring_template
 from .fracture import critical_strains
 from .member_contact import CHUNK
 from .spec import FrameSpec
@@ -97,6 +97,11 @@ def _contact(spec, dim, member_of, L0, n_el, dtype):
     pts, nrm, ok = np.zeros((n_el, n_p, 2)), np.zeros((n_el, n_p, 2)), np.zeros((n_el, n_p), bool)
     for k, (p, q) in enumerate(rings):
         pts[k, : p.shape[0]], nrm[k, : p.shape[0]], ok[k, : p.shape[0]] = p, q, True
+    caps = [cap_template(spec.sections[spec.members[m].section], d, dim) for m in member_of]
+    n_q = max(q.shape[0] for q in caps)
+    cap, cap_ok = np.zeros((n_el, n_q, 2)), np.zeros((n_el, n_q), bool)
+    for k, q in enumerate(caps):
+        cap[k, : q.shape[0]], cap_ok[k, : q.shape[0]] = q, True
     walls = c.walls
     point = np.array([w.point for w in walls], float).reshape(len(walls), dim)
     normal = np.array([w.normal for w in walls], float).reshape(len(walls), dim)
@@ -105,7 +110,7 @@ def _contact(spec, dim, member_of, L0, n_el, dtype):
     model = ContactModel(
         restitution=a(c.restitution), friction=a(c.friction), diameter=a(d),
         stabilisation_steps=a(c.stabilisation_steps), wall_point=a(point), wall_normal=a(normal),
-        ring=a(pts), ring_normal=a(nrm), ring_mask=jnp.asarray(ok))
+        ring=a(pts), ring_normal=a(nrm), ring_mask=jnp.asarray(ok), cap=a(cap), cap_mask=jnp.asarray(cap_ok))
     pairs = region = 0
     if c.members:
         pairs = c.pair_capacity or -(-4 * n_el // CHUNK) * CHUNK  # default: whole chunks of the pair loop

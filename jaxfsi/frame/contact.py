@@ -2,7 +2,7 @@
 
 Each element carries contact particles on its member surface: ``contact_stations`` stations along
 the element (centres of equal segments, spacing ≤ the particle diameter) times the section's ring of
-particles (:func:`ring_template`). A particle's outermost point lies on the real surface, so the
+particles (:func:`ring_template`), and at a member's free ends the end face (:func:`cap_template`). A particle's outermost point lies on the real surface, so the
 surface gap to a wall is the distance of that point to the wall's plane.
 
 Choices where the paper is terse (DESIGN.md §4):
@@ -78,6 +78,46 @@ def ring_template(section, diameter: float, dim: int) -> tuple[np.ndarray, np.nd
             pts.append(p)
             nrm.append(q)
     return np.concatenate(pts), np.concatenate(nrm)
+
+
+def cap_template(section, diameter: float, dim: int) -> np.ndarray:
+    """The contact particles of a member's end face (host side): their points in local (y, z)
+    coordinates (m), (Q, 2). 2D: the face's depth split into segments of length ≤ ``diameter``, a
+    particle at each centre; 3D: a grid of such centres over the rectangle, or over the circle's
+    square keeping those inside it."""
+    if isinstance(section, Rectangle):
+        hy, hz = 0.5 * section.d, 0.5 * section.b
+    else:
+        hy = hz = 0.5 * section.diameter
+    grid = lambda h: h * (-1.0 + (2 * np.arange(max(1, math.ceil(2 * h / diameter))) + 1)  # noqa: E731
+                          / max(1, math.ceil(2 * h / diameter)))
+    if dim == 2:
+        return np.stack([grid(hy), np.zeros_like(grid(hy))], 1)
+    y, z = np.meshgrid(grid(hy), grid(hz), indexing="ij")
+    pts = np.stack([y.reshape(-1), z.reshape(-1)], 1)
+    if isinstance(section, Circle):
+        pts = pts[np.linalg.norm(pts, axis=1) <= hy]
+    return pts
+
+
+def free_ends(fmodel, conn):
+    """(el, 2): element ends that are a member's free end (no other element end at their node),
+    which carry end-face particles; fracture makes new ones."""
+    ends = jnp.zeros(fmodel.X0.shape[0], jnp.int32).at[conn.reshape(-1)].add(
+        jnp.repeat(fmodel.mask.astype(jnp.int32), 2))
+    return fmodel.mask[:, None] & (ends[conn] == 1)
+
+
+def element_caps(dim, x_e, rot_e, v_e, frame0, cap):
+    """One element's end-face particles at both ends: outermost points x, velocities v, outward
+    normals n (2, Q, dim) (−e1 at end a, +e1 at end b)."""
+    e1, e2, e3 = _section_axes(dim, x_e, rot_e, frame0)
+    offset = cap @ jnp.stack([e2, e3])  # (Q, dim)
+    x = x_e[:, None, :] + offset[None]
+    omega = v_e[:, 2] if dim == 2 else v_e[:, 3:]
+    v = v_e[:, None, :dim] + _spin(dim, omega[:, None] if dim == 2 else omega[:, None, :], offset[None])
+    n = jnp.stack([-e1, e1])[:, None, :] * jnp.ones((1, cap.shape[0], 1), x.dtype)
+    return x, v, n
 
 
 def _section_axes(dim, x_e, rot_e, frame0):
@@ -182,25 +222,37 @@ def wall_forces(fphys, fmodel, fstate, v_pred, *, dt):
         cm.ring_normal, w)
     real = m.mask[:, None, None] & cm.ring_mask[:, None, :]  # (el, 1, P), broadcast over stations
     real = jnp.broadcast_to(real, x.shape[:3])
+    x_c, v_c, _ = jax.vmap(element_caps, (None, 0, 0, 0, 0, 0))(
+        dim, fstate.x[fstate.conn], fstate.rot[fstate.conn], v_pred[fstate.conn], m.frame0, cm.cap)
+    real_c = free_ends(m, fstate.conn)[:, :, None] & cm.cap_mask[:, None, :]  # (el, 2, Q)
     mass = (m.rho * m.A * m.L0 * m.mask)[:, None, None, None]  # element share; the wall's is infinite
     e, mu, k_s = cm.restitution, cm.friction, cm.stabilisation_steps
-
     nrm = cm.wall_normal  # (W, dim)
-    gap = jnp.einsum("espd,wd->espw", x, nrm) - jnp.einsum("wd,wd->w", cm.wall_point, nrm)
-    u = jnp.einsum("espd,wd->espw", v, nrm)
-    active = real[..., None] & (gap + dt * jnp.minimum(u, 0.0) < 0.0)
-    f_n, stab = normal_force(u, gap, active, mass, e, k_s, dt)
-    v_t = v[..., None, :] - u[..., None] * nrm  # (el, S, P, W, dim)
-    f_t = friction_force(v_t, f_n, active, mass, e, mu, dt)
-    count = jnp.sum(active, axis=(1, 2))  # (el, W): N_ab of (20), per element and wall
+
+    def touch(x, v, real):  # gap, normal velocity and contact of particles (el, S, P) against each wall
+        gap = jnp.einsum("espd,wd->espw", x, nrm) - jnp.einsum("wd,wd->w", cm.wall_point, nrm)
+        u = jnp.einsum("espd,wd->espw", v, nrm)
+        return gap, u, real[..., None] & (gap + dt * jnp.minimum(u, 0.0) < 0.0)
+
+    ends = jnp.broadcast_to(jnp.eye(2, dtype=dtype), x_c.shape[:2] + (2,))  # an end face's weights
+    groups = [(x, v, real, x_axis, jnp.broadcast_to(w, (x.shape[0],) + w.shape)),
+              (x_c, v_c, real_c, fstate.x[fstate.conn], ends)]
+    touched = [touch(g[0], g[1], g[2]) for g in groups]
+    count = sum(jnp.sum(a, axis=(1, 2)) for _, _, a in touched)  # (el, W): N_ab of (20), per element and wall
     share = 1.0 / jnp.maximum(count, 1).astype(dtype)
-    f_total = jnp.einsum("espw,wd,ew->espd", f_n, nrm, share) + jnp.einsum("espwd,ew->espd", f_t, share)
-    f_stab = jnp.einsum("espw,wd,ew->espd", stab, nrm, share)
-    arm = x - x_axis[:, :, None, :]
-    nodal = lambda f: jnp.zeros((fphys.n_nodes, ndof), dtype).at[fstate.conn].add(  # noqa: E731
-        to_nodes(dim, f, arm, jnp.broadcast_to(w, (x.shape[0],) + w.shape)))
-    min_gap = jnp.min(jnp.where(real[..., None], gap, jnp.inf))
-    return nodal(f_total), nodal(f_stab), jnp.sum(active).astype(jnp.int32), min_gap
+    f_total = f_stab = jnp.zeros((fphys.n_nodes, ndof), dtype)
+    for (xg, vg, _, axis_g, wg), (gap, u, active) in zip(groups, touched):
+        f_n, stab = normal_force(u, gap, active, mass, e, k_s, dt)
+        f_t = friction_force(vg[..., None, :] - u[..., None] * nrm, f_n, active, mass, e, mu, dt)
+        force = jnp.einsum("espw,wd,ew->espd", f_n, nrm, share) + jnp.einsum("espwd,ew->espd", f_t, share)
+        arm = xg - axis_g[:, :, None, :]
+        f_total = f_total.at[fstate.conn].add(to_nodes(dim, force, arm, wg))
+        f_stab = f_stab.at[fstate.conn].add(to_nodes(dim, jnp.einsum("espw,wd,ew->espd", stab, nrm, share), arm, wg))
+    gap = touched[0][0]
+    min_gap = jnp.minimum(jnp.min(jnp.where(real[..., None], gap, jnp.inf)),
+                          jnp.min(jnp.where(real_c[..., None], touched[1][0], jnp.inf)))
+    n_active = sum(jnp.sum(a) for _, _, a in touched).astype(jnp.int32)
+    return f_total, f_stab, n_active, min_gap
 
 
 def normal_force(u, gap, active, mass, e, k_s, dt):

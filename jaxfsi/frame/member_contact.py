@@ -20,7 +20,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .contact import _cross, _safe_norm, element_particles, friction_force, normal_force
+from .contact import _cross, _safe_norm, element_caps, element_particles, free_ends, friction_force, normal_force
 
 CHUNK = 8  # candidate slots evaluated together (vmap) inside one step of the loop over slots
 
@@ -46,50 +46,55 @@ def _region_weights(center, length, n_r: int, spacing):
     return jnp.stack([1.0 - s, s], 1), (s >= 0.0) & (s <= 1.0)
 
 
-def _pair(dim, n_r, x2, rot2, v2, frame2, ring2, ring_n2, ring_ok2, mass2, e, mu, k_s, d_c, dt):
+def _side(dim, n_r, centre, x_e, rot_e, v_e, frame0, ring, ring_n, ring_ok, cap, cap_ok, d_c):
+    """One element's particles of a contact region, flattened: the ring stations around the
+    closest point and the end faces (where ``cap_ok``): x, v, n (k, dim), ok (k,), shape-function
+    weights (k, 2) and their points on the axis (k, dim)."""
+    chord = x_e[1] - x_e[0]
+    w, on = _region_weights(centre, jnp.sqrt(jnp.dot(chord, chord)), n_r, d_c)
+    x, v, n, x_axis = element_particles(dim, x_e, rot_e, v_e, frame0, ring, ring_n, w)
+    xc, vc, nc = element_caps(dim, x_e, rot_e, v_e, frame0, cap)
+    p, q = ring.shape[0], cap.shape[0]
+    flat = lambda a, b: jnp.concatenate([a.reshape((-1,) + a.shape[2:]), b.reshape((-1,) + b.shape[2:])])  # noqa: E731
+    ends = jnp.eye(2, dtype=x.dtype)
+    return (flat(x, xc), flat(v, vc), flat(n, nc), flat(on[:, None] & ring_ok[None, :], cap_ok),
+            flat(jnp.repeat(w[:, None], p, 1), jnp.repeat(ends[:, None], q, 1)),
+            flat(jnp.repeat(x_axis[:, None], p, 1), jnp.repeat(x_e[:, None], q, 1)))
+
+
+def _pair(dim, n_r, x2, rot2, v2, frame2, ring2, ring_n2, ring_ok2, cap2, cap_ok2, mass2, e, mu, k_s, d_c, dt):
     """Nodal contact forces on the two elements of one pair, each particle pair at its full
     impulse (before the division of (20)): (2 elements, 2 ends, ndof) for the total and for the
     stabilising part, the number of active particle pairs and the smallest gap between facing
     particles (m, inf when none face each other)."""
-    s_c, t_c = jax.lax.stop_gradient(closest_parameters(x2[0], x2[1]))
-    sides = []
-    for k, centre in enumerate((s_c, t_c)):
-        chord = x2[k, 1] - x2[k, 0]
-        w, on = _region_weights(centre, jnp.sqrt(jnp.dot(chord, chord)), n_r, d_c)
-        x, v, n, x_axis = element_particles(dim, x2[k], rot2[k], v2[k], frame2[k], ring2[k], ring_n2[k], w)
-        sides.append((x, v, n, x_axis, w, on[:, None] & ring_ok2[k][None, :]))
-    (xa, va, na, axa, wa, oka), (xb, vb, nb, axb, wb, okb) = sides
-    ex = (slice(None), slice(None), None, None)  # a's axes first, b's last: (Sa, Pa, Sb, Pb, …)
-    ey = (None, None, slice(None), slice(None))
-    ca, cb = xa - 0.5 * d_c * na, xb - 0.5 * d_c * nb
-    dist = _safe_norm(ca[ex] - cb[ey])
-    normal = nb[ey] - na[ex]
+    centres = jax.lax.stop_gradient(closest_parameters(x2[0], x2[1]))
+    (xa, va, na, oka, wa, axa), (xb, vb, nb, okb, wb, axb) = (
+        _side(dim, n_r, centres[k], x2[k], rot2[k], v2[k], frame2[k], ring2[k], ring_n2[k], ring_ok2[k], cap2[k],
+              cap_ok2[k], d_c) for k in range(2))
+    ca, cb = xa - 0.5 * d_c * na, xb - 0.5 * d_c * nb  # sphere centres, inset from the surface
+    dist = _safe_norm(ca[:, None] - cb[None])
+    normal = nb[None] - na[:, None]  # (16), from b towards a
     normal = normal / jnp.maximum(_safe_norm(normal), 1e-12)[..., None]
-    u = jnp.sum((va[ex] - vb[ey]) * normal, -1)
+    v_rel = va[:, None] - vb[None]
+    u = jnp.sum(v_rel * normal, -1)
     gap = dist - d_c
-    facing = jnp.sum(na[ex] * nb[ey], -1) < 0.0
-    active = oka[ex[:2] + (None, None)] & okb[(None, None) + ey[2:]] & facing & (gap + dt * jnp.minimum(u, 0.0) < 0)
+    facing = oka[:, None] & okb[None] & (jnp.sum(na[:, None] * nb[None], -1) < 0.0)
+    active = facing & (gap + dt * jnp.minimum(u, 0.0) < 0)
     mass = mass2[0] * mass2[1] / (mass2[0] + mass2[1])
     f_n, stab = normal_force(u, gap, active, mass, e, k_s, dt)
-    v_rel = va[ex] - vb[ey]
     f_t = friction_force(v_rel - u[..., None] * normal, f_n, active, mass, e, mu, dt)
-    mid = 0.5 * (xa[ex] + xb[ey])
+    mid = 0.5 * (xa[:, None] + xb[None])
 
-    def nodal(f):
-        on_a = jnp.concatenate([jnp.sum(f, (1, 2, 3)), _station_moment(dim, _cross(dim, mid - axa[:, None, None, None],
-                                                                                     f), (1, 2, 3))], -1)
-        on_b = -jnp.concatenate([jnp.sum(f, (0, 1, 3)), _station_moment(dim, _cross(dim, mid - axb[None, None, :, None],
-                                                                                      f), (0, 1, 3))], -1)
+    def nodal(f):  # f (ka, kb, dim) on a's particles, −f on b's, both at the pair's midpoint
+        m_a = _cross(dim, mid - axa[:, None], f)
+        m_b = _cross(dim, mid - axb[None], f)
+        lift = (lambda m: m[..., None]) if dim == 2 else (lambda m: m)
+        on_a = jnp.concatenate([jnp.sum(f, 1), lift(jnp.sum(m_a, 1))], -1)
+        on_b = -jnp.concatenate([jnp.sum(f, 0), lift(jnp.sum(m_b, 0))], -1)
         return jnp.stack([wa.T @ on_a, wb.T @ on_b])
 
-    facing_real = oka[ex[:2] + (None, None)] & okb[(None, None) + ey[2:]] & facing
     return (nodal(f_n[..., None] * normal + f_t), nodal(stab[..., None] * normal), jnp.sum(active).astype(jnp.int32),
-            jnp.min(jnp.where(facing_real, gap, jnp.inf)))
-
-
-def _station_moment(dim, moment, axes):
-    m = jnp.sum(moment, axes)
-    return m[..., None] if dim == 2 else m
+            jnp.min(jnp.where(facing, gap, jnp.inf)))
 
 
 def member_forces(fphys, fmodel, fstate, v_pred, pairs, valid, *, dt):
@@ -99,8 +104,9 @@ def member_forces(fphys, fmodel, fstate, v_pred, pairs, valid, *, dt):
     m, cm = fmodel, fmodel.contact
     conn = fstate.conn[pairs]  # (c, 2 elements, 2 ends)
     mass = m.rho * m.A * m.L0 * m.mask
+    cap_ok = free_ends(m, fstate.conn)[:, :, None] & cm.cap_mask[:, None, :]  # (el, 2 ends, Q)
     args = (fstate.x[conn], fstate.rot[conn], v_pred[conn], m.frame0[pairs], cm.ring[pairs], cm.ring_normal[pairs],
-            cm.ring_mask[pairs], mass[pairs])
+            cm.ring_mask[pairs], cm.cap[pairs], cap_ok[pairs], mass[pairs])
     consts = (cm.restitution, cm.friction, cm.stabilisation_steps, cm.diameter, dt)
     pair = jax.vmap(lambda *a: _pair(fphys.dim, fphys.contact_region, *a, *consts))
     chunk = CHUNK if pairs.shape[0] % CHUNK == 0 else pairs.shape[0]

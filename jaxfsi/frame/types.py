@@ -53,7 +53,9 @@ class ContactModel(eqx.Module):
     ``stabilisation_steps`` (the stabilising force pushes a penetration p out at ≤ p / (this · Δt));
     walls: ``wall_point`` (w, dim) and unit ``wall_normal`` (w, dim) of the half-planes; per element
     the section's contact particles in local (y, z) coordinates ``ring`` (el, P, 2) (m), their unit
-    outward normals ``ring_normal`` (el, P, 2) and ``ring_mask`` (el, P) (False for padding).
+    outward normals ``ring_normal`` (el, P, 2) and ``ring_mask`` (el, P) (False for padding); the
+    end-face particles ``cap`` (el, Q, 2) in local (y, z) and ``cap_mask`` (el, Q), used at the
+    element ends that are a member's free end.
     """
 
     restitution: Float[Array, ""]
@@ -65,6 +67,8 @@ class ContactModel(eqx.Module):
     ring: Float[Array, "el p 2"]
     ring_normal: Float[Array, "el p 2"]
     ring_mask: Bool[Array, "el p"]
+    cap: Float[Array, "el q 2"]
+    cap_mask: Bool[Array, "el q"]
 
 
 class FractureModel(eqx.Module):

@@ -5,6 +5,7 @@ All 2D cases share one compiled program (same shapes, 400 steps of Δt = 5e-4 s;
 initial state are traced)."""
 
 import dataclasses
+import math
 
 import jax
 import numpy as np
@@ -107,6 +108,20 @@ def test_tilted_drop_rotates_down_onto_its_high_end():
     vy = _com_velocity(ph, mo, st, hist, 1)
     assert vy[first + 2] > 0.7 * vy[first - 1]  # slower (less negative)
     assert np.min(np.asarray(hist.contact.min_gap)[first:]) > -0.1 * scene.params["particle_diameter"]
+
+
+def test_end_on_drop_lands_on_its_end_face():
+    """Dropped standing up, the beam lands on its end face: the member's free ends carry particles,
+    so the face stops at the floor (smallest gap −0.38 mm, 1.9 % of d_c; without them the lowest
+    side particles, half a station spacing above the end, would let it sink 10 mm) and the centre
+    of mass stops falling."""
+    scene = sf.beam_drop(tilt=math.pi / 2)
+    ph, mo, st, hist, err = _run(scene)
+    assert err == 0
+    assert float(np.min(hist.contact.min_gap)) > -0.1 * scene.params["particle_diameter"]
+    vy = _com_velocity(ph, mo, st, hist, 1)
+    first = int(np.argmax(np.asarray(hist.contact.pairs) > 0))
+    assert np.max(vy[first:first + 10]) > 0.0
 
 
 def test_slide_decelerates_at_mu_g():
