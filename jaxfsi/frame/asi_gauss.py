@@ -59,11 +59,14 @@ def _yield_part(sigma, dim: int):
 
 
 def plastic_stiffness(sigma, d_diag, plastic, dim: int) -> Float[Array, "ns ns"]:
-    """D_p = D − D a aᵀ D / (aᵀ D a) at section forces ``sigma`` on the yield surface."""
+    """D_p = D − D a aᵀ D / (aᵀ D a) at section forces ``sigma`` on the yield surface; D where
+    a = 0 (σ = 0: no hinge has formed, the value is computed for every element and discarded)."""
     ny = plastic.shape[0]
     a = jnp.zeros_like(sigma).at[:ny].set(2.0 * _yield_part(sigma, dim) / plastic**2)
     da = d_diag * a
-    return jnp.diag(d_diag) - jnp.outer(da, da) / jnp.dot(a, da)
+    # a safe denominator: 0/0 there is discarded by the caller's where, but its cotangent is not
+    den = jnp.dot(a, da)
+    return jnp.diag(d_diag) - jnp.outer(da, da) / jnp.where(den > 0, den, 1.0)
 
 
 def flow_rate(sigma, d_diag, plastic, deps, dim: int) -> Float[Array, ""]:

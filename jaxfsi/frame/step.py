@@ -4,8 +4,9 @@ state update, the ASI-Gauss hinge events and the energy ledger (paper §3(1), eq
 Unknowns of a step are the nodal increments Δ and, in a static analysis, the load factor λ.
 A bordered system closes them: λ = t + Δt under load control, or u_c = t + Δt for the controlled
 DOF under displacement control (λ is then the reaction of the pushover). The iteration count has a
-static cap; the loop is a ``lax.while_loop``, or a ``fori_loop`` of fixed length (reverse-mode
-differentiable) when ``newton_fixed_iterations``. Each iteration's linear solve is dense or
+static cap; the loop is a ``lax.while_loop``, or a ``fori_loop`` of fixed length when
+``newton_fixed_iterations``. Either way the step's solution is differentiated implicitly at the
+converged state (:mod:`.implicit`), in forward and reverse mode. Each iteration's linear solve is dense or
 matrix-free (:mod:`.linear`); a failed matrix-free solve sets ``ErrorBit.CG_NOT_CONVERGED``.
 """
 
@@ -19,6 +20,7 @@ import jax.numpy as jnp
 
 from ..errors import ErrorBit, flag
 from . import asi_gauss, contact, fracture
+from . import implicit
 from .assembly import element_strain_increments, internal_forces, lumped_mass, section_constants, section_matrices
 from .element import node_config
 from .linear import Tangent, dense_bordered, krylov_bordered
@@ -36,15 +38,29 @@ def _controlled_displacement(fphys, fmodel, fstate):
 def _newton(system, constraint, free, lam0, fphys, tol, u_ref, solve):
     """Solve system(Δ, λ) = 0 with the bordered constraint; ``solve`` gives each correction.
 
-    Returns (Δ, λ, g, iterations, converged, linear solves ok, Krylov iterations)."""
+    The iterations run on parameters stripped of their tangents (a ``while_loop`` cannot be
+    reverse-differentiated); the solution's derivative comes from the implicit function theorem
+    at the converged state (:mod:`.implicit`: one more bordered solve, in forward and reverse
+    mode alike). Returns (Δ, λ, g, iterations, converged, linear solves ok, Krylov iterations)."""
+
+    def equations(delta, lam):
+        return (*system(delta, lam), *constraint(delta, lam))
+
+    zero = jnp.zeros(free.shape[0], lam0.dtype)
+    equations, consts = implicit.hoist(equations, zero, lam0)
+    shapes = jax.eval_shape(equations, zero, lam0, *consts)
+    example = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), (shapes[1], zero, zero, lam0, zero, lam0))
+    solve, solve_consts = implicit.hoist(solve, *example)
+    frozen, frozen_solve = jax.lax.stop_gradient((consts, solve_consts))
+    lam0, tol, u_ref = jax.lax.stop_gradient((lam0, tol, u_ref))
 
     def body(_, carry):
         delta, lam, it, done, _g, lin_ok, lin_it = carry
-        g, tangent, dg_dlam, scale = system(delta, lam)
-        c, dc_ddelta, dc_dlam = constraint(delta, lam)
+        g, tangent, dg_dlam, scale, c, dc_ddelta, dc_dlam = equations(delta, lam, *frozen)
         gf = jnp.where(free, g, 0.0)
         ok = (jnp.max(jnp.abs(gf)) <= tol * scale) & (jnp.abs(c) <= tol * (1.0 + jnp.abs(lam)))
-        d_delta, d_lam, solved, steps = solve(tangent, gf, jnp.where(free, dg_dlam, 0.0), c, dc_ddelta, dc_dlam)
+        d_delta, d_lam, solved, steps = solve(tangent, gf, jnp.where(free, dg_dlam, 0.0), c, dc_ddelta, dc_dlam,
+                                              *frozen_solve)
         # a correction below the tolerance relative to the displacements also ends the iterations:
         # the residual itself floors at the rounding of the stiffest (axial) members' forces
         tiny = jnp.max(jnp.abs(d_delta)) <= tol * jnp.maximum(jnp.max(jnp.abs(delta + d_delta)), u_ref)
@@ -55,7 +71,6 @@ def _newton(system, constraint, free, lam0, fphys, tol, u_ref, solve):
         lin_ok = lin_ok & (keep | solved)
         return delta, lam, it + jnp.where(keep, 0, 1), keep, g, lin_ok, lin_it + jnp.where(keep, 0, steps)
 
-    zero = jnp.zeros(free.shape[0], lam0.dtype)
     init = (zero, lam0, jnp.int32(0), jnp.bool_(False), zero, jnp.bool_(True), jnp.int32(0))
     if fphys.newton_fixed_iterations:
         out = jax.lax.fori_loop(0, fphys.newton_max_iter + 1, body, init)
@@ -63,6 +78,8 @@ def _newton(system, constraint, free, lam0, fphys, tol, u_ref, solve):
         out = jax.lax.while_loop(
             lambda c: (~c[3]) & (c[2] <= fphys.newton_max_iter), lambda c: body(0, c), init)
     delta, lam, it, done, g, lin_ok, lin_it = out
+    delta, lam, g = implicit.root(equations, solve, fphys.matrix_free, fphys.control_dof, free, (delta, lam, g),
+                                  consts, solve_consts)
     return delta, lam, g, it, done, lin_ok, lin_it
 
 
