@@ -81,10 +81,29 @@ def test_bad_member_geometry_is_refused():
                          materials=(fs.Material(E=1e9, nu=0.3, sigma_y=1e30, rho=500.0),))
     with pytest.raises(ValueError, match="GeneralSection"):
         _surfaces(frame)
-    through = _frame(((-0.2, 0.5), (1.2, 0.5)), ((0, 1),))  # through both walls of a tank
-    tank = jf.Polyline(vertices=((0.0, 1.0), (0.0, 0.0), (1.0, 0.0), (1.0, 1.0)))
-    with pytest.raises(ValueError, match="crosses a wall"):
-        _surfaces(through, (tank,))
+    across = _frame(((-0.2, 0.5), (1.2, 0.5)), ((0, 1),))  # built into a tank's side walls
+    tank = jf.Polyline(vertices=((0.0, 1.0), (0.0, 0.0), (1.0, 0.0), (1.0, 0.5)))  # ends inside it
+    with pytest.raises(ValueError, match="end inside it"):
+        _surfaces(across, (tank,))
+
+
+def test_portal_feet_are_spliced_and_its_inner_cell_dropped():
+    """A portal standing on the floor: the floor runs up the outer face of one column, over the
+    beam and down the other; between the feet the floor and the inner faces enclose a cell that
+    is dry in 2D, and are dropped."""
+    frame = _frame(((0.5, 0.0), (0.5, 0.4), (0.9, 0.4), (0.9, 0.0)), ((0, 1), (1, 2), (2, 3)),
+                   supports=(fs.fixed(0, dim=2), fs.fixed(3, dim=2)))
+    floor = jf.Polyline(vertices=((0.0, 0.5), (0.0, 0.0), (1.5, 0.0), (1.5, 0.5)))
+    surf, _, _ = _surfaces(frame, (floor,))
+    (poly,) = surf.polylines
+    v = np.asarray(poly.vertices)
+    fixed = surf.vertex_node < 0
+    # Fixed: the tank's two ends and corners, and the two outer feet; nothing under the beam.
+    np.testing.assert_allclose(v[fixed], [[0.0, 0.5], [0.0, 0.0], [0.48, 0.0], [0.92, 0.0],
+                                          [1.5, 0.0], [1.5, 0.5]], atol=1e-12)
+    between = (v[:, 0] > 0.52) & (v[:, 0] < 0.88)
+    np.testing.assert_allclose(v[between, 1], 0.42, atol=1e-12)  # only the beam's top face
+    assert np.all(np.diff(v[2:-2, 0]) >= -1e-12)  # the walk: up, over, down, left to right
 
 
 def _beam_walls(theta=0.0):

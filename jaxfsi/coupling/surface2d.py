@@ -149,32 +149,52 @@ def _crossings(wall: np.ndarray, closed: bool, ring: np.ndarray):
     return sorted(out, key=lambda c: (c[0], c[1]))
 
 
+def _ring_position(ring, edge, point) -> float:
+    """Position of a point on the ring's edge, as edge index plus the fraction along it."""
+    a, b = ring[edge], ring[(edge + 1) % len(ring)]
+    return edge + float(np.linalg.norm(point - a) / np.linalg.norm(b - a))
+
+
 def _splice(wall: Polyline, ring: np.ndarray, tol):
-    """The wall with the ring's fluid-side arc inserted between the two points where it enters
-    and leaves the ring; returns (vertices, is_member flags) or None if it does not cross."""
+    """The wall with the ring's fluid-side arcs inserted: walking along the wall, at each point
+    where it enters the ring the walk follows the ring (clockwise, the fluid on its left) to the
+    first crossing it meets there, and goes on along the wall from that point. What lies between
+    (the wall under a portal's beam and the portal's inner faces: in 2D a dry cell closed by
+    members) is dropped. Returns (vertices, is_member flags), or None if the wall does not cross
+    the ring."""
     pts = np.asarray(wall.vertices, float)
     hits = _crossings(pts, wall.closed, ring)
     if not hits:
         return None
-    if len(hits) != 2:
-        raise ValueError(
-            f"a member crosses a wall polyline {len(hits)} times; a member may stand on a wall "
-            "(its supported end on the wall's line) but not pass through it")
-    (k_in, _, p_in, e_in), (k_out, _, p_out, e_out) = hits
+    if len(hits) % 2:
+        raise ValueError(f"a member's outline meets a wall polyline at {len(hits)} points; a "
+                         "member may stand on a wall (its supported end on the wall's line), "
+                         "not end inside it")
     nr = len(ring)
-    arc, i = [], (e_in + 1) % nr
-    while True:
-        arc.append(ring[i])
-        if i == e_out:
-            break
-        i = (i + 1) % nr
-    a, b = pts[k_in], pts[(k_in + 1) % len(pts)]
-    t = (b - a) / np.linalg.norm(b - a)
-    if arc and (arc[0] - p_in) @ np.array([-t[1], t[0]]) < 0:
-        raise ValueError("a member's outline runs into a wall from the fluid's side; a member "
-                         "must stand on the wall with the fluid on the wall's left")
-    verts = list(pts[: k_in + 1]) + [p_in] + arc + [p_out] + list(pts[k_out + 1:])
-    member = [False] * (k_in + 1) + [False] + [True] * len(arc) + [False] + [False] * (len(pts) - k_out - 1)
+    positions = [_ring_position(ring, e, p) for _, _, p, e in hits]
+    verts, member = list(pts[: hits[0][0] + 1]), [False] * (hits[0][0] + 1)
+    h = 0
+    while h < len(hits):
+        k_in, _, p_in, e_in = hits[h]
+        ahead = [((positions[o] - positions[h]) % nr, o) for o in range(len(hits)) if o != h]
+        o = min(ahead)[1]
+        if o <= h:
+            raise ValueError("a member crosses a wall polyline so that the fluid's side of its "
+                             "outline cannot be followed; a member may stand on a wall but not "
+                             "pass through it")
+        arc = [ring[(e_in + 1 + m) % nr] for m in range((hits[o][3] - e_in) % nr)]
+        a, b = pts[k_in], pts[(k_in + 1) % len(pts)]
+        t = (b - a) / np.linalg.norm(b - a)
+        probe = arc[0] if arc else hits[o][2]
+        if (probe - p_in) @ np.array([-t[1], t[0]]) < 0:
+            raise ValueError("a member's outline runs into a wall from the fluid's side; a member "
+                             "must stand on the wall with the fluid on the wall's left")
+        k_out, _, p_out, _ = hits[o]
+        nxt = hits[o + 1][0] if o + 1 < len(hits) else len(pts) - 1
+        rest = list(pts[k_out + 1: nxt + 1])
+        verts += [p_in] + arc + [p_out] + rest
+        member += [False] + [True] * len(arc) + [False] + [False] * len(rest)
+        h = o + 1
     keep = [0] + [j for j in range(1, len(verts)) if np.linalg.norm(verts[j] - verts[j - 1]) > tol]
     return np.array(verts)[keep], np.array(member)[keep]
 

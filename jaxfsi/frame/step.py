@@ -145,7 +145,12 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
         constraint = lambda d, lam: (lam - lam_target, e_c, jnp.ones_like(lam))  # noqa: E731
     lam0 = jnp.asarray(fstate.load_factor, mass.dtype)
     eps = jnp.finfo(mass.dtype).eps
-    u_ref = jnp.maximum(jnp.max(jnp.abs(fstate.x - fmodel.X0)), 1e3 * eps * jnp.max(jnp.abs(fmodel.X0)))
+    # The "correction below tolerance" test passes below |dΔ| ≤ tol·u_ref: u_ref keeps that bound
+    # above the rounding of the node positions (10 ε |X|), which a stiff frame's corrections
+    # reach before its force residual can meet tol (axial EA/L of 4e9 N/m turns ε|X| into
+    # newtons of noise; a timber portal 3 m from the origin never converged at Δt = 0.56 ms).
+    u_ref = jnp.maximum(jnp.max(jnp.abs(fstate.x - fmodel.X0)),
+                        10.0 * eps * jnp.max(jnp.abs(fmodel.X0)) / fmodel.newton_tol)
     delta_flat, lam, g, iters, converged, solved, lin_iters = _newton(
         system, constraint, free, lam0, fphys, fmodel.newton_tol, u_ref, _linear_solver(fphys, fmodel, free))
     delta = delta_flat.reshape(nn, ndof)

@@ -13,7 +13,7 @@ from ..frame.probes import NodeDisplacement, NodeRotation
 from ..probes import Probe
 from ..scene import CouplingSpec, FluidBlock, FluidSpec, Polyline, Scene, WallSpec
 from ..sph.probes import CGIterations, KineticEnergy
-from .fluid import G, _dt
+from .fluid import G, _dt, piston_bore
 
 
 def retaining_column(*, depth: float = 0.2, width: float = 0.2, dx: float = 0.01,
@@ -121,4 +121,42 @@ def floating_beam(*, depth: float = 0.3, tank_width: float = 0.9, length: float 
         params=dict(depth=depth, tank_width=tank_width, length=length, thickness=thickness,
                     rho=rho, E=E, nu=nu, dx=dx, members=members, damping=damping,
                     release=release, iterations=iterations, dt=dt, t_end=t_end),
+    )
+
+
+def bore_on_frame(*, depth: float = 0.3, water_length: float = 2.0, length: float = 4.0,
+                  dx: float = 0.02, peak_velocity: float = 3.0, frame_at: float = 3.0,
+                  span: float = 0.4, story: float = 0.3, section: float = 0.06,
+                  E: float = 1.0e10, nu: float = 0.4, rho: float = 491.0, iterations: int = 1,
+                  t_end: float = 1.5, dtype: str = "float64") -> Scene:
+    """The ``piston_bore`` bore (2D) running onto a one-story elastic portal frame standing on the
+    dry bed: columns at ``frame_at`` and ``frame_at + span`` (m), fixed at their feet, ``story``
+    high, joined by a beam; square timber sections of side ``section`` (E = 1e10 Pa, ρ = 491
+    kg/m³), out-of-plane width 1 m (in 2D the frame is a full-depth wall: the story under the
+    beam is a dry cell). Probes ``base_shear`` (the fluid's horizontal load on the frame, N),
+    ``drift`` (the beam's horizontal displacement at the upstream joint, m) and the fluid's
+    kinetic energy."""
+    base = piston_bore(depth=depth, water_length=water_length, length=length, dx=dx,
+                       peak_velocity=peak_velocity, t_end=t_end, dtype=dtype)
+    if not water_length < frame_at - 0.5 * section and frame_at + span + section < length:
+        raise ValueError(f"bore_on_frame: frame_at={frame_at} m must stand on the dry bed, beyond "
+                         f"the water ({water_length} m) and inside the tank ({length} m)")
+    x0, x1 = frame_at, frame_at + span
+    nodes = ((x0, 0.0), (x0, story), (x1, story), (x1, 0.0))
+    frame = fs.FrameSpec(
+        nodes=nodes, members=(fs.Member(0, 1), fs.Member(1, 2), fs.Member(2, 3)),
+        sections=(fs.Rectangle(b=1.0, d=section),),
+        materials=(fs.Material(E=E, nu=nu, sigma_y=1e30, rho=rho),),
+        supports=(fs.fixed(0, dim=2), fs.fixed(3, dim=2)), plasticity=False)
+    probes = (
+        InterfaceForce(name="base_shear", component="fx"),
+        NodeDisplacement(name="drift", node=1, component=0),
+        KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"),
+    )
+    return base.replace(
+        name="bore_on_frame", frame=frame, coupling=CouplingSpec(iterations=iterations),
+        probes=probes,
+        params=dict(depth=depth, water_length=water_length, length=length, dx=dx,
+                    peak_velocity=peak_velocity, frame_at=frame_at, span=span, story=story,
+                    section=section, E=E, nu=nu, rho=rho, iterations=iterations, t_end=t_end),
     )
