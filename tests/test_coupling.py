@@ -310,3 +310,23 @@ def test_soft_column_is_stable_with_coupling_iterations():
     ratio = result.series["tip_dx"][1:] / static
     assert np.all((ratio > -0.1) & (ratio < 2.2)), ratio
     assert 0.7 < np.mean(ratio) < 1.3
+
+
+def test_bore_loads_a_portal_frame():
+    """The piston bore runs onto a timber portal standing on the dry bed (one pass per step): no
+    error; once the bore arrives the frame is pushed downstream and drifts the way it is pushed;
+    the fluid never holds more energy than it started with plus the walls' work on it, and the
+    frame's kinetic + elastic energy never exceeds the work of its loads (measured: base shear
+    220–650 N/m, drift 0.15–1.1 μm, frame elastic energy 0.50 of the loads' work: a
+    quasi-static response)."""
+    result = jf.run(jf.scenes.bore_on_frame(frame_at=2.3, t_end=0.3), save_dt=0.01, progress=False)
+    assert int(result.state.errors) == 0
+    s = result.series
+    hit = s["base_shear"] > 0
+    assert np.any(hit) and np.all(s["base_shear"] >= 0)
+    arrival = np.argmax(hit)
+    assert np.all(s["base_shear"][arrival:] > 0) and np.all(s["drift"][arrival:] > 0)
+    energy = result.state.energy
+    assert float(energy.peak_excess) <= 5e-4 * float(energy.wall_work)
+    frame = result.state.frame
+    assert float(frame.kinetic + frame.elastic) <= float(frame.external_work)
