@@ -101,11 +101,13 @@ def cap_template(section, diameter: float, dim: int) -> np.ndarray:
 
 
 def free_ends(fmodel, conn):
-    """(el, 2): element ends that are a member's free end (no other element end at their node),
-    which carry end-face particles; fracture makes new ones."""
+    """(el, 2): element ends that are a member's free end (no other element end at their node, no
+    support), which carry end-face particles; fracture makes new ones. A supported end makes no
+    contact with the wall it stands on."""
     ends = jnp.zeros(fmodel.X0.shape[0], jnp.int32).at[conn.reshape(-1)].add(
         jnp.repeat(fmodel.mask.astype(jnp.int32), 2))
-    return fmodel.mask[:, None] & (ends[conn] == 1)
+    held = jnp.any(fmodel.fixed, axis=1)
+    return fmodel.mask[:, None] & (ends[conn] == 1) & ~held[conn]
 
 
 def element_caps(dim, x_e, rot_e, v_e, frame0, cap):

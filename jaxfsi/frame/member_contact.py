@@ -3,7 +3,8 @@
 For each candidate element pair (i, j) (:mod:`.broadphase`) the closest points of the two element
 axes fix the contact region: ``contact_region`` stations along each element, spaced by the particle
 diameter and centred on its closest point (stations beyond the element's ends are dropped), each with
-the section's ring of particles. Particle a of i and b of j are spheres of diameter d_c inset from
+the section's ring of particles, plus the end-face particles of the element's free member ends.
+Particle a of i and b of j are spheres of diameter d_c inset from
 the surface (each sphere's outermost point on the real surface); they are in contact when the step
 would make them overlap, |c_a − c_b| − d_c + Δt min(u, 0) < 0, and their surfaces face each other
 (n_a · n_b < 0). The normal is (16), n = (n_b − n_a)/|n_b − n_a| (from b towards a), u = (ṽ_a − ṽ_b)·n

@@ -248,3 +248,29 @@ def test_rebound_speed_gradient_in_restitution():
     central = (with_slope(e + h)[0] - with_slope(e - h)[0]) / (2 * h)
     assert float(slope) == pytest.approx(float(central), rel=1e-4)
     assert float(slope) == pytest.approx(2.0, rel=0.01)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_debris_beam_thrown_into_column(dtype):
+    """Hard case: a 0.24 m square timber beam (1 m) flies end-on at 10 m/s, tsunami debris speed,
+    into a standing 2 m column of the same section at mid-height (Δt = 5e-4 s, 200 steps). No NaN,
+    no error bit, no tunnelling: the beam's end never passes the column's face by more than 10 % of
+    the particle diameter (measured 1.2 mm, 6 %, in both precisions) while it bends the column 0.17 m
+    away; kinetic + elastic energy falls (to 10 % of its initial value)."""
+    mat = fs.Material(E=7.93e7, nu=0.4, sigma_y=5.98e5, rho=491.0)
+    frame = fs.FrameSpec(
+        nodes=((0.0, 0.0), (0.0, 2.0), (0.16, 1.0), (1.16, 1.0)), members=(fs.Member(0, 1), fs.Member(2, 3)),
+        sections=(fs.Rectangle(b=0.24, d=0.24),), materials=(mat,), supports=(fs.fixed(0, dim=2),),
+        initial_velocity=((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (-10.0, 0.0, 0.0), (-10.0, 0.0, 0.0)),
+        contact=fs.Contact(walls=(fs.HalfPlane((0.0, 0.0), (0.0, 1.0)),), members=True, restitution=0.15,
+                           friction=0.3))
+    ph, mo, st = build_frame(frame, dim=2, dtype=dtype, dt=5e-4, gravity=(0.0, -G))
+    _, hist, err = run_frame(ph, mo, st, 200, dt=5e-4, gravity=(0.0, -G))
+    assert int(err) == 0
+    x = np.asarray(hist.x, float)
+    assert np.all(np.isfinite(x))
+    face = x[:, 4, 0] + 0.12  # the column's node at mid-height (interior node 4) and its face
+    assert np.min(x[:, 2, 0] - face) > -0.1 * 0.02
+    assert np.min(x[:, 4, 0]) < -0.1  # the column took the blow
+    energy = np.asarray(hist.kinetic, float) + np.asarray(hist.elastic, float)
+    assert energy[-1] < 0.2 * float(st.kinetic)
