@@ -355,13 +355,14 @@ def build(scene: Scene):
         state = State(t=state.t, step=state.step, errors=state.errors, walls=state.walls,
                       fluid=state.fluid, nbrs=state.nbrs, energy=state.energy, frame=frame_state)
     if surfaces is not None:
-        from .coupling.build import build_coupling
+        from .coupling.build import build_coupling, with_initial_energy
 
         cphys, cmodel, cstate, walls = build_coupling(scene, surfaces, physics.frame, state.frame,
                                                       state.walls)
         physics = dataclasses.replace(physics, coupling=cphys)
         model = dataclasses.replace(model, coupling=cmodel)
-        state = dataclasses.replace(state, coupling=cstate, walls=walls)
+        state = with_initial_energy(physics, model,
+                                    dataclasses.replace(state, coupling=cstate, walls=walls))
     return physics, model, state
 
 

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 from . import energy
 from .errors import ErrorBit, flag
+from .coupling import energy as coupling_energy
 from .coupling import stage as coupling_stage
 from .sph import stage as fluid_stage
 from .walls import stage as wall_stage
@@ -61,8 +62,11 @@ def step(physics, model, state):
                 out, frame, load, bit, residual = coupling_stage.fluid_and_frame(
                     physics, model, state, nbrs, fluid_stage.fluid_step, _frame_steps)
                 errors = errors | bit
-                state = eqx.tree_at(lambda s: (s.frame, s.coupling.load, s.coupling.residual),
-                                    state, (frame, load, residual))
+                work = state.coupling.member_work + dt * coupling_energy.member_power(
+                    state.coupling, state.walls, out.loads)
+                state = eqx.tree_at(
+                    lambda s: (s.frame, s.coupling.load, s.coupling.residual, s.coupling.member_work),
+                    state, (frame, load, residual, work.astype(load.dtype)))
         errors = errors | out.errors
         fluid = eqx.tree_at(
             lambda f: (f.x, f.v, f.p, f.rho, f.surface, f.cg_iterations, f.cg_residual),

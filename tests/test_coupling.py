@@ -115,7 +115,8 @@ def _beam_walls(theta=0.0):
     coupling = CouplingState(vertex_node=jnp.asarray(surf.vertex_node),
                              vertex_offset=jnp.asarray(surf.vertex_offset),
                              segment_element=jnp.asarray(surf.segment_element),
-                             load=jnp.zeros((3, 3)), residual=jnp.zeros(()))
+                             load=jnp.zeros((3, 3)), residual=jnp.zeros(()),
+                             member_work=jnp.zeros(()), initial_energy=jnp.zeros(()))
     return physics, walls, coupling, jnp.asarray(nodes), jnp.asarray(conn)
 
 
@@ -328,5 +329,8 @@ def test_bore_loads_a_portal_frame():
     assert np.all(s["base_shear"][arrival:] > 0) and np.all(s["drift"][arrival:] > 0)
     energy = result.state.energy
     assert float(energy.peak_excess) <= 5e-4 * float(energy.wall_work)
+    # Fluid and frame together never hold more than they started with plus the piston's work
+    # (measured: the excess falls monotonically to −92 J/m against 2602 J/m of piston work).
+    assert np.max(s["energy_excess"]) <= 5e-4 * float(energy.wall_work)
     frame = result.state.frame
     assert float(frame.kinetic + frame.elastic) <= float(frame.external_work)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from ..frame.build import _mesh
 from ..scene import Scene, WallSpec
 from .surface2d import MemberSurfaces, member_surfaces, section_extent
+from .energy import system_energy
 from .transfer import place_walls
 from .types import CouplingModel, CouplingPhysics, CouplingState
 
@@ -50,9 +52,17 @@ def build_coupling(scene: Scene, surfaces: MemberSurfaces, frame_phys, frame_sta
         segment_element=jnp.asarray(surfaces.segment_element),
         load=jnp.zeros((frame_phys.n_nodes, frame_phys.ndof), dtype),
         residual=jnp.zeros((), dtype),
+        member_work=jnp.zeros((), dtype),
+        initial_energy=jnp.zeros((), dtype),
     )
     cphys = CouplingPhysics(frame_substeps=int(scene.coupling.frame_substeps),
                             iterations=int(scene.coupling.iterations))
     cmodel = CouplingModel(width=jnp.asarray(width, dtype),
                            relaxation=jnp.asarray(scene.coupling.relaxation, dtype))
     return cphys, cmodel, cstate, place_walls(cstate, frame_state, walls_state)
+
+
+def with_initial_energy(physics, model, state):
+    """The state with the coupling's record of the system's energy at t = 0."""
+    return eqx.tree_at(lambda s: s.coupling.initial_energy, state,
+                       system_energy(physics, model, state).astype(state.coupling.load.dtype))

@@ -6,6 +6,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ..probes import Probe
+from .energy import excess
 
 
 class InterfaceForce(Probe):
@@ -24,3 +25,11 @@ class InterfaceForce(Probe):
             return jnp.sum(load[:, 1])
         r = x - jnp.asarray(self.about, x.dtype)
         return jnp.sum(r[:, 0] * load[:, 1] - r[:, 1] * load[:, 0] + load[:, 2])
+
+
+class EnergyExcess(Probe):
+    """E(t) − E(0) − W_prescribed of fluid and frame together (J; J/m in 2D): the energy the
+    coupled scheme created (:mod:`jaxfsi.coupling.energy`); ≤ 0 when it creates none."""
+
+    def __call__(self, physics, model, state):
+        return excess(physics, model, state)

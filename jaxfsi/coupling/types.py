@@ -46,6 +46,9 @@ class CouplingState(eqx.Module):
         segment_element: (S,) element whose nodes receive a segment's load, −1 for fixed walls.
         load: (nodes, ndof) the fluid's load on the frame in the last step (N, N·m).
         residual: the last pass's interface residual |F − F̃| / |F̃| (0 without iterations).
+        member_work: work the member surfaces have done on the fluid so far (J; J/m in 2D), the
+            part of the fluid ledger's wall work that is not prescribed.
+        initial_energy: the whole system's energy at t = 0 (:func:`coupling.energy.system_energy`).
     """
 
     vertex_node: Int[Array, " v"]
@@ -53,3 +56,5 @@ class CouplingState(eqx.Module):
     segment_element: Int[Array, " s"]
     load: Float[Array, "nodes ndof"]
     residual: Float[Array, ""]
+    member_work: Float[Array, ""]
+    initial_energy: Float[Array, ""]

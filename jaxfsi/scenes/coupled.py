@@ -7,7 +7,7 @@ import math
 
 import equinox as eqx
 
-from ..coupling.probes import InterfaceForce
+from ..coupling.probes import EnergyExcess, InterfaceForce
 from ..frame import spec as fs
 from ..frame.probes import NodeDisplacement, NodeRotation
 from ..probes import Probe
@@ -41,7 +41,8 @@ def retaining_column(*, depth: float = 0.2, width: float = 0.2, dx: float = 0.01
         InterfaceForce(name="base_shear", component="fx"),
         InterfaceForce(name="base_moment", component="moment", about=foot),
         NodeDisplacement(name="tip_dx", node=members, component=0),
-        KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"),
+        KineticEnergy(name="kinetic_energy"), EnergyExcess(name="energy_excess"),
+        CGIterations(name="cg_iterations"),
     )
     margin = 3 * dx
     return Scene(
@@ -110,7 +111,8 @@ def floating_beam(*, depth: float = 0.3, tank_width: float = 0.9, length: float 
         NodeDisplacement(name="heave", node=mid, component=1),
         NodeRotation(name="roll", node=mid),
         InterfaceForce(name="interface_fy", component="fy"),
-        KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"),
+        KineticEnergy(name="kinetic_energy"), EnergyExcess(name="energy_excess"),
+        CGIterations(name="cg_iterations"),
     )
     margin = 3 * dx
     return Scene(
@@ -151,7 +153,8 @@ def bore_on_frame(*, depth: float = 0.3, water_length: float = 2.0, length: floa
     probes = (
         InterfaceForce(name="base_shear", component="fx"),
         NodeDisplacement(name="drift", node=1, component=0),
-        KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"),
+        KineticEnergy(name="kinetic_energy"), EnergyExcess(name="energy_excess"),
+        CGIterations(name="cg_iterations"),
     )
     return base.replace(
         name="bore_on_frame", frame=frame, coupling=CouplingSpec(iterations=iterations),

@@ -35,6 +35,7 @@ class WallLoads(eqx.Module):
             impulses included (the summands of ``force``; what the coupling distributes).
         link_point: (L, dim) where it acts: the feature's nearest point to the particle (m).
         link_feature: (L,) the link's feature (padding = the feature count).
+        link_power: (L,) the power its feature puts into the fluid through that link (W; W/m).
     """
 
     force: jax.Array
@@ -43,6 +44,7 @@ class WallLoads(eqx.Module):
     link_force: jax.Array
     link_point: jax.Array
     link_feature: jax.Array
+    link_power: jax.Array
 
 
 def ghost_velocity(v_j, v_wall, normal, slip: bool):
@@ -241,16 +243,19 @@ def impermeability(x, v, dt, feats, rows, cand, clearance_min):
 def wall_loads(per_triple_accel, mass, wp: WallPairs, n_features: int, guard: Guard, dt):
     """Sum −m aᵢ over the triples of each feature, and the guard's impulses −m Δv/Δt: the force
     each feature receives (eq. 25), per link for the moments, and the power the walls put into
-    the fluid."""
+    the fluid, in all and per link."""
     f_triple = -mass * per_triple_accel  # (L, K+1, dim): force on the wall
     f_guard = -mass * guard.dv / dt  # (R, C, dim)
     links = wp.links
     real = links.row < f_guard.shape[0]
     row = jnp.clip(links.row, 0, f_guard.shape[0] - 1)
-    f_link = jnp.sum(f_triple, axis=1) + jnp.where(real[:, None], f_guard[row, links.slot], 0.0)
+    guard_link = jnp.where(real[:, None], f_guard[row, links.slot], 0.0)
+    f_link = jnp.sum(f_triple, axis=1) + guard_link
     force = jax.ops.segment_sum(f_link, links.feature, num_segments=n_features + 1)
     power = -jnp.sum(f_triple * wp.v_wall) - jnp.sum(f_guard * guard.v_wall)
-    return force[:n_features], f_link, power
+    p_link = (-jnp.sum(f_triple * wp.v_wall, axis=(1, 2))
+              - jnp.sum(guard_link * jnp.where(real[:, None], guard.v_wall[row, links.slot], 0.0), 1))
+    return force[:n_features], f_link, power, p_link
 
 
 def moments(f_link, wp: WallPairs, origin, n_features: int):

@@ -125,10 +125,11 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     if wp is not None:
         triple = p_triple if visc_triple is None else p_triple + visc_triple
         mass = density * fm.volume.astype(dtype)
-        force, f_link, power = isph.wall_loads(triple, mass, wp, n_feat, guard, dt)
+        force, f_link, power, p_link = isph.wall_loads(triple, mass, wp, n_feat, guard, dt)
         moment = isph.moments(f_link, wp, feats.origin, n_feat)
         loads = isph.WallLoads(force=force, moment=moment, power=power, link_force=f_link,
-                               link_point=wp.contact, link_feature=wp.links.feature)
+                               link_point=wp.contact, link_feature=wp.links.feature,
+                               link_power=p_link)
 
     return FluidStep(
         x=x_new, v=v_new, p=p, rho=density * wsum / fm.n0, surface=surface,
