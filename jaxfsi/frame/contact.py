@@ -199,8 +199,9 @@ def forces(fphys, fmodel, fstate, *, dt):
         cm = fmodel.contact
         reach = jnp.max(_safe_norm(cm.ring), axis=1) + 0.5 * cm.diameter
         travel = 2.0 * dt * _safe_norm(v_pred[:, : fphys.dim])  # margin for the step's acceleration
+        joined = fstate.fracture_origin if fphys.fracture else None
         cand, valid, count = broadphase.candidate_pairs(fstate.x, fstate.conn, fmodel.mask, reach, travel,
-                                                        fphys.contact_pairs)
+                                                        fphys.contact_pairs, joined=joined)
         f_m, s_m, n_m, gap_m = member_contact.member_forces(fphys, fmodel, fstate, v_pred, cand, valid, dt=dt)
         total, stab, pairs, min_gap = total + f_m, stab + s_m, pairs + n_m, jnp.minimum(min_gap, gap_m)
         errors = flag(count > fphys.contact_pairs, ErrorBit.CONTACT_OVERFLOW)

@@ -204,8 +204,9 @@ def test_collision_conserves_momentum(dim, tilt, mu):
 
 
 def test_joined_elements_do_not_touch():
-    """Elements that share a node are never candidates, however close (three elements meeting at
-    a node, one folded back onto another); elements apart from each other are."""
+    """Elements that share a node, or shared one before a fracture separated them, are never
+    candidates, however close (three elements meeting at a node, one folded back onto another);
+    elements apart from each other are."""
     from jaxfsi.frame.broadphase import candidate_pairs
 
     x = jax.numpy.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.01], [2.0, 0.0]])
@@ -217,6 +218,13 @@ def test_joined_elements_do_not_touch():
     pairs, valid, count = candidate_pairs(x, conn, jax.numpy.array([True, True, True]),
                                           jax.numpy.full(3, 0.1), jax.numpy.zeros(4), 1)
     assert int(count) == 1 and [int(v) for v in pairs[0]] == [0, 1]
+    # after a fracture re-linked element 1's end from node 1 to a spare node 3, the elements that
+    # were joined at node 1 (0, 1 and 2) still never touch: their ends overlap inside the joint
+    conn = jax.numpy.array([[0, 1], [3, 2], [1, 3]])
+    joined = jax.numpy.array([[0, 1], [1, 2], [1, 3]])
+    _, _, count = candidate_pairs(x, conn, jax.numpy.array([True, True, True]), jax.numpy.full(3, 0.1),
+                                  jax.numpy.zeros(4), 4, joined=joined)
+    assert int(count) == 0
 
 
 def test_candidate_overflow_sets_error_bit():
