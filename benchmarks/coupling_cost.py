@@ -26,6 +26,7 @@ import equinox as eqx
 import jax
 
 import jaxfsi as jf
+from jaxfsi.build import H_OVER_DX
 from jaxfsi.coupling.build import coupled_walls
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -58,7 +59,7 @@ def main() -> None:
     args = ap.parse_args()
 
     coupled = jf.scenes.retaining_column(dx=args.dx, E=1.0e10)
-    walls, _ = coupled_walls(coupled)
+    walls, _ = coupled_walls(coupled, H_OVER_DX[2] * args.dx)
     fluid_alone = coupled.replace(frame=None, walls=walls, probes=())
     frame_alone = coupled.replace(fluid=None, walls=None, probes=())
     rows = {

@@ -214,12 +214,16 @@ def wall_links(scene: Scene, physics, state) -> int:
 
 def _build_walls(scene: Scene, dtype, anchor_spacing, support):
     capacity, slip = candidate_capacity(scene), scene.walls.slip
+    if scene.dim == 3 and scene.walls.thin:
+        raise ValueError("WallSpec.thin: cutting fluid pairs across thin walls is 2D only; give "
+                         "3D walls a thickness of at least the kernel's support")
     if scene.dim == 3:
         topo = MeshTopology(scene.walls, anchor_spacing, support)
         wphys, wstate = mesh_walls(topo, candidate_capacity=capacity, slip=slip, dtype=dtype)
     else:
         topo = Topology(scene.walls, anchor_spacing)
-        wphys, wstate = polyline_walls(topo, candidate_capacity=capacity, slip=slip, dtype=dtype)
+        wphys, wstate = polyline_walls(topo, candidate_capacity=capacity, slip=slip, dtype=dtype,
+                                       thin=scene.walls.thin)
     _check_inside(topo.vertices, scene.domain, "walls")
     times, vel = motion.tables(topo.motions, scene.dim)
     wmodel = WallModel(motion_times=jnp.asarray(times), motion_velocity=jnp.asarray(vel))
@@ -271,7 +275,7 @@ def build(scene: Scene):
             from .coupling.build import coupled_walls
             from .coupling.surface2d import inside_solids
 
-            walls_spec, surfaces = coupled_walls(scene)
+            walls_spec, surfaces = coupled_walls(scene, support)
             x = x[~inside_solids(surfaces.solids, x)]
         if walls_spec is not None:
             topo, wphys, wmodel, wstate = _build_walls(scene.replace(walls=walls_spec), dtype,

@@ -101,10 +101,17 @@ class Mesh:
 
 @dataclasses.dataclass(frozen=True)
 class WallSpec:
-    """IERP polygon walls (paper §2(2)). ``slip`` selects free-slip instead of the default no-slip."""
+    """IERP polygon walls (paper §2(2)). ``slip`` selects free-slip instead of the default no-slip.
+
+    ``thin`` (2D) cuts every fluid pair whose line crosses a wall segment, for walls thinner than
+    the kernel's support with fluid on both sides (a plate, a gate): otherwise particles would
+    see each other through the wall. A scene whose frame has a member thinner than the support
+    turns it on by itself.
+    """
 
     polygons: tuple[Polyline | Mesh, ...]
     slip: bool = False
+    thin: bool = False
 
 
 @dataclasses.dataclass(frozen=True)

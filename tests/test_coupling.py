@@ -1,6 +1,8 @@
 """Fluid–structure coupling in 2D (paper §4): member surfaces as walls (eq. (24)), the fluid's
 reaction to the nodes (eqs. (25)–(27)) and the CSS step."""
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -334,3 +336,42 @@ def test_bore_loads_a_portal_frame():
     assert np.max(s["energy_excess"]) <= 5e-4 * float(energy.wall_work)
     frame = result.state.frame
     assert float(frame.kinetic + frame.elastic) <= float(frame.external_work)
+
+
+def _plate_in_water(dx=0.01):
+    """Still water on both sides of a rigid plate one dx thick standing on the floor."""
+    frame = fs.FrameSpec(nodes=((0.155, 0.0), (0.155, 0.3)), members=(fs.Member(0, 1),),
+                         sections=(fs.Rectangle(b=1.0, d=dx),),
+                         materials=(fs.Material(E=1e12, nu=0.3, sigma_y=1e30, rho=1000.0),),
+                         supports=(fs.fixed(0, dim=2),), plasticity=False)
+    tank = jf.Polyline(vertices=((0.0, 0.3), (0.0, 0.0), (0.3, 0.0), (0.3, 0.3)))
+    return jf.Scene(name="plate", dim=2, dt=1e-3, t_end=0.1, domain=((-0.05, -0.05), (0.35, 0.35)),
+                    gravity=(0.0, -G), walls=jf.WallSpec(polygons=(tank,)), frame=frame,
+                    fluid=jf.FluidSpec(blocks=(jf.FluidBlock((0.0, 0.0), (0.3, 0.2)),), dx=dx))
+
+
+def test_thin_member_cuts_the_pairs_across_it():
+    """A plate one dx thick (the kernel reaches 2.4 dx) turns the pair cut on by itself; the cut
+    drops exactly the pairs whose line crosses a candidate segment, symmetrically, and keeps the
+    rest (a lattice on both sides of the plate's two faces, every particle a near-wall row)."""
+    physics, _, state = jf.build(_plate_in_water())
+    assert physics.walls.thin
+    assert not jf.build(retaining_column(dx=0.01, t_end=0.01))[0].walls.thin  # d = 4 dx ≥ h
+    from jaxfsi.sph.pairs import cut_across_walls
+    from jaxfsi.walls import ierp
+
+    feats = ierp.features(physics.walls, state.walls)
+    a, b = np.asarray(feats.origin), np.asarray(feats.end)
+    faces = [k for k in range(physics.walls.n_segments)
+             if abs(a[k, 0] - b[k, 0]) < 1e-12 and 0.14 < a[k, 0] < 0.17 and min(a[k, 1], b[k, 1]) < 0.1]
+    assert len(faces) == 2  # the plate's two faces next to the probe points (lower elements)
+    xs = np.array([[0.135, 0.05], [0.145, 0.05], [0.165, 0.06], [0.175, 0.05], [0.145, 0.06]])
+    n = len(xs)
+    idx = jnp.asarray(np.array([[j for j in range(n) if j != i] for i in range(n)]))
+    rows = jnp.arange(n)
+    cand = jnp.asarray(np.array([faces + [physics.walls.n_features] * 2] * n))
+    cut = np.asarray(cut_across_walls(jnp.asarray(xs), idx, rows, cand, feats))
+    left = xs[:, 0] < 0.155
+    for i in range(n):
+        kept = set(cut[i][cut[i] < n].tolist())
+        assert kept == {j for j in range(n) if j != i and left[j] == left[i]}, (i, kept)

@@ -14,9 +14,10 @@ from .transfer import place_walls
 from .types import CouplingModel, CouplingPhysics, CouplingState
 
 
-def coupled_walls(scene: Scene) -> tuple[WallSpec, MemberSurfaces]:
+def coupled_walls(scene: Scene, support: float) -> tuple[WallSpec, MemberSurfaces]:
     """The walls the fluid of a scene with a frame sees: the fixed walls with the members'
-    surfaces merged in (:func:`surface2d.member_surfaces`)."""
+    surfaces merged in (:func:`surface2d.member_surfaces`); they cut fluid pairs across them
+    (``WallSpec.thin``) where a member is thinner than the kernel's ``support`` (m)."""
     if scene.dim != 2:
         raise ValueError(
             "Scene: a frame in a 3D fluid is not coupled yet (2D scenes couple); run the fluid "
@@ -34,7 +35,8 @@ def coupled_walls(scene: Scene) -> tuple[WallSpec, MemberSurfaces]:
     fixed = () if scene.walls is None else scene.walls.polygons
     surfaces = member_surfaces(scene.frame, nodes, conn, member_of, fixed)
     slip = False if scene.walls is None else scene.walls.slip
-    return WallSpec(polygons=surfaces.polylines, slip=slip), surfaces
+    thin = (scene.walls is not None and scene.walls.thin) or surfaces.thinnest < support
+    return WallSpec(polygons=surfaces.polylines, slip=slip, thin=thin), surfaces
 
 
 def build_coupling(scene: Scene, surfaces: MemberSurfaces, frame_phys, frame_state, walls_state):

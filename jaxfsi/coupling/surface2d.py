@@ -43,6 +43,7 @@ class MemberSurfaces:
             walls (in ``Topology``'s segment order).
         solids: the members' union (a shapely geometry) in the reference configuration, to
             carve the initial fluid out of.
+        thinnest: the smallest in-plane depth d of a member (m).
     """
 
     polylines: tuple[Polyline, ...]
@@ -50,6 +51,7 @@ class MemberSurfaces:
     vertex_offset: np.ndarray
     segment_element: np.ndarray
     solids: object
+    thinnest: float
 
 
 def section_extent(section, index: int) -> tuple[float, float]:
@@ -268,6 +270,7 @@ def member_surfaces(spec: FrameSpec, nodes, conn, member_of, walls: tuple[Polyli
     return MemberSurfaces(
         polylines=tuple(polylines), vertex_node=vertex_node, vertex_offset=vertex_offset,
         segment_element=np.asarray(seg_element, np.int32), solids=solids,
+        thinnest=min(section_extent(spec.sections[m.section], m.section)[0] for m in spec.members),
     )
 
 

@@ -169,6 +169,31 @@ def support_neighbours(x, mask, idx, support: float, n_slots: int):
     return packed, jnp.any(jnp.sum(inside, axis=1) > n_slots)
 
 
+def cut_across_walls(x, idx, rows, cand, feats):
+    """``idx`` (N, S) with every pair whose line x_i → x_j crosses one of i's candidate segments
+    dropped (set to the padding N): the fluid on the two sides of a wall thinner than the kernel's
+    support must not interact through it (``WallSpec.thin``; 2D).
+
+    Only near-wall rows can have such a pair, and the test is symmetric: a segment between i and
+    j lies within the support of both, so each has it among its candidates.
+    """
+    n = x.shape[0]
+    safe_rows = jnp.clip(rows, 0, n - 1)
+    j = idx[safe_rows]  # (R, S)
+    xi, xj = x[safe_rows][:, None, None, :], x[jnp.clip(j, 0, n - 1)][:, :, None, :]
+    f = jnp.clip(cand, 0, feats.kind.shape[0] - 1)[:, None, :]  # (R, 1, C)
+    a, b = feats.origin[f], feats.end[f]
+    segment = (feats.kind[f] == ierp.KIND_POLYGON) & (cand < feats.kind.shape[0])[:, None, :]
+
+    def side(p, q, r):  # sign of (q − p) × (r − p)
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+
+    crosses = ((side(a, b, xi) * side(a, b, xj) < 0.0) & (side(xi, xj, a) * side(xi, xj, b) < 0.0)
+               & segment)
+    cut = jnp.any(crosses, axis=-1)
+    return idx.at[rows].set(jnp.where(cut, n, j), mode="drop")  # padding rows (= N) drop
+
+
 def fluid_pairs(x, mask, idx, support: float, volume):
     """Fluid pair weights and each particle's kernel sum Σ V W (self included)."""
     n, dim = x.shape

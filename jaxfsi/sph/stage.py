@@ -10,7 +10,9 @@ import jax.numpy as jnp
 from ..errors import ErrorBit, flag
 from ..walls import ierp
 from . import isph, neighbours
-from .pairs import fluid_pairs, near_wall_rows, support_neighbours, wall_links, wall_pairs
+from .pairs import (
+    cut_across_walls, fluid_pairs, near_wall_rows, support_neighbours, wall_links, wall_pairs,
+)
 
 
 class FluidStep(eqx.Module):
@@ -63,7 +65,6 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     inside, too_many = support_neighbours(fl.x, fl.mask, idx, fp_static.support,
                                           min(fp_static.ppe_slots, idx.shape[1]))
     errors = flag(too_many, ErrorBit.PPE_SLOTS_OVERFLOW)
-    fp, wsum = fluid_pairs(fl.x, fl.mask, inside, fp_static.support, fm.volume.astype(dtype))
 
     wp = None
     slip = False
@@ -77,6 +78,10 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
             n_links=fp_static.wall_links,
         )
         errors = errors | bits
+        if physics.walls.thin:
+            inside = cut_across_walls(fl.x, inside, rows, cand, feats)
+    fp, wsum = fluid_pairs(fl.x, fl.mask, inside, fp_static.support, fm.volume.astype(dtype))
+    if physics.walls is not None:
         wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, links, fp_static.support,
                                    fm.volume.astype(dtype), model.gravity.astype(dtype), dt)
         wsum = wsum + wsum_wall

@@ -33,11 +33,11 @@ def append_body(pts, motion, vertices: list, motion_of_vertex: list, motions: li
     return base
 
 
-def polyline_walls(topo: "Topology", *, candidate_capacity: int, slip: bool, dtype):
+def polyline_walls(topo: "Topology", *, candidate_capacity: int, slip: bool, dtype, thin: bool = False):
     """The static :class:`WallPhysics` and the initial, resting :class:`WallState` of a topology."""
     physics = WallPhysics(
         n_vertices=len(topo.vertices), n_segments=topo.n_segments, n_anchors=len(topo.anchor_v0),
-        candidate_capacity=candidate_capacity, moving=bool(topo.motions), slip=slip,
+        candidate_capacity=candidate_capacity, moving=bool(topo.motions), slip=slip, thin=thin,
     )
     zeros_v = jnp.zeros(topo.vertices.shape, dtype)
     state = WallState(

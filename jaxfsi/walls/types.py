@@ -19,6 +19,7 @@ class WallPhysics(eqx.Module):
         candidate_capacity: feature slots per particle (overflow sets CANDIDATE_OVERFLOW).
         moving: whether any wall has a prescribed motion (else the motion stage is not traced).
         slip: free-slip instead of no-slip ghost velocities.
+        thin: cut fluid pairs whose line crosses a segment (``WallSpec.thin``).
     """
 
     n_vertices: int = eqx.field(static=True)
@@ -27,6 +28,7 @@ class WallPhysics(eqx.Module):
     candidate_capacity: int = eqx.field(static=True)
     moving: bool = eqx.field(static=True)
     slip: bool = eqx.field(static=True)
+    thin: bool = eqx.field(static=True, default=False)
 
     @property
     def n_features(self) -> int:
@@ -128,6 +130,7 @@ class MeshPhysics(eqx.Module):
         candidate_capacity: feature slots per particle (overflow sets CANDIDATE_OVERFLOW).
         moving: whether any wall has a prescribed motion.
         slip: free-slip instead of no-slip ghost velocities.
+        thin: cutting fluid pairs across walls (2D only: always False here).
     """
 
     n_vertices: int = eqx.field(static=True)
@@ -138,6 +141,7 @@ class MeshPhysics(eqx.Module):
     candidate_capacity: int = eqx.field(static=True)
     moving: bool = eqx.field(static=True)
     slip: bool = eqx.field(static=True)
+    thin: bool = eqx.field(static=True, default=False)
 
     @property
     def n_features(self) -> int:
