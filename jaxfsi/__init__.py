@@ -11,6 +11,7 @@ jax.config.update("jax_enable_x64", True)
 from . import reference, scenes  # noqa: E402
 from .build import build  # noqa: E402
 from .errors import ErrorBit  # noqa: E402
+from .gradients import value_and_grad_run  # noqa: E402
 from .scene import (  # noqa: E402
     CouplingSpec, FluidBlock, FluidSpec, Mesh, Numerics, Polyline, Scene, WallMotion, WallSpec,
 )
@@ -21,5 +22,5 @@ from .walls.motion import piston  # noqa: E402
 __all__ = [
     "CouplingSpec", "ErrorBit", "FluidBlock", "FluidSpec", "Mesh", "Numerics", "Polyline", "Result",
     "Scene", "SimulationError", "WallMotion", "WallSpec", "build", "piston", "reference", "run", "scenes",
-    "simulate",
+    "simulate", "value_and_grad_run",
 ]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -9,19 +11,47 @@ import jax.numpy as jnp
 from .step import step
 
 
-def simulate(physics, model, state, n_steps: int):
+def simulate(physics, model, state, n_steps: int, *, checkpoint: bool = False):
     """Advance ``state`` by ``n_steps`` steps (static) and return the new state.
 
     Pure and of fixed shapes: ``jit``, ``grad`` and ``vmap`` over ``model`` and ``state`` work.
     Failures do not raise: they are OR-ed into ``state.errors`` (see :class:`jaxfsi.ErrorBit`);
     a neighbour-list overflow leaves the list's capacity as it was — ``jaxfsi.run`` re-allocates
     and re-runs, a caller of ``simulate`` must check ``state.errors`` itself.
+
+    ``checkpoint``: for reverse mode, run the steps as ⌈√n⌉ chunks of ⌈√n⌉ steps, each under
+    ``jax.checkpoint``; the backward pass keeps the states at chunk boundaries and recomputes
+    one chunk at a time, so its memory grows as √n instead of n, for about one more forward
+    pass of time. It changes nothing in a forward run but the loop's shape.
     """
+    if checkpoint and n_steps > 1:
+        return _checkpointed(physics, model, state, n_steps)
 
     def body(s, _):
         return step(physics, model, s), None
 
     final, _ = jax.lax.scan(body, state, None, length=n_steps)
+    return final
+
+
+def _checkpointed(physics, model, state, n_steps: int):
+    """``simulate`` as a scan over checkpointed chunks of ⌈√n⌉ steps. The last chunk's surplus
+    steps are skipped by ``cond``, as in :func:`simulate_first`, rather than run by a second scan
+    of the remainder, which would compile the step a second time."""
+    chunk = math.isqrt(n_steps - 1) + 1
+    n_chunks = -(-n_steps // chunk)
+
+    @jax.checkpoint
+    def run_chunk(s, first):
+        def body(s, k):
+            return jax.lax.cond(first + k < n_steps, lambda s: step(physics, model, s), lambda s: s, s), None
+
+        return jax.lax.scan(body, s, jnp.arange(chunk))[0]
+
+    def outer(s, first):
+        return run_chunk(s, first), None
+
+    final, _ = jax.lax.scan(outer, state, chunk * jnp.arange(n_chunks))
     return final
 
 
