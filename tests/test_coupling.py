@@ -375,3 +375,31 @@ def test_thin_member_cuts_the_pairs_across_it():
     for i in range(n):
         kept = set(cut[i][cut[i] < n].tolist())
         assert kept == {j for j in range(n) if j != i and left[j] == left[i]}, (i, kept)
+
+
+def test_falling_beam_enters_and_comes_up():
+    """A timber beam dropped flat from 0.1 m onto still water (three passes per step): it falls
+    at g, enters, is decelerated, comes back up; no particle is inside it at the end, and fluid
+    and beam never hold more energy than at the start by more than 0.5 % of the potential energy
+    the beam can release (measured: max excess +0.054 J/m against 14.3 J/m, from the fluid's
+    own start-up; lowest point at 0.39 s)."""
+    h, depth, length, thickness, rho = 0.1, 0.2, 0.2, 0.1, 491.0
+    scene = jf.scenes.falling_beam(dx=0.02, depth=depth, tank_width=0.6, length=length,
+                                   thickness=thickness, rho=rho, drop_height=h, t_end=0.6)
+    result = jf.run(scene, save_dt=0.02, progress=False)
+    assert int(result.state.errors) == 0
+    s = result.series
+    falling = s["t"] < 0.9 * np.sqrt(2 * h / G)  # before the bottom face reaches the water
+    np.testing.assert_allclose(s["velocity"][falling], -G * s["t"][falling], rtol=1e-6, atol=1e-9)
+    lowest = int(np.argmin(s["z_com"]))
+    assert 0 < lowest < len(s["t"]) - 3
+    assert np.all(np.diff(s["z_com"][lowest:lowest + 4]) > 0)  # comes back up
+    assert s["velocity"][lowest + 3] > 0
+    releasable = rho * length * thickness * G * (h + rho / RHO * thickness)
+    assert np.max(s["energy_excess"]) <= 5e-3 * releasable
+    walls, coupling = result.state.walls, result.state.coupling
+    ring = np.asarray(walls.vertices)[np.asarray(coupling.vertex_node) >= 0]
+    import shapely
+
+    inside = shapely.contains_xy(shapely.Polygon(ring), *np.asarray(result.state.fluid.x).T)
+    assert not np.any(inside)

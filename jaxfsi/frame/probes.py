@@ -18,6 +18,26 @@ class NodeDisplacement(Probe):
         return state.frame.x[self.node, self.component] - model.frame.X0[self.node, self.component]
 
 
+class NodePosition(Probe):
+    """Position (m) of ``node`` along axis ``component``."""
+
+    node: int = eqx.field(static=True, default=0)
+    component: int = eqx.field(static=True, default=0)
+
+    def __call__(self, physics, model, state):
+        return state.frame.x[self.node, self.component]
+
+
+class NodeVelocity(Probe):
+    """Velocity (m/s, or rad/s for a rotational DOF) of ``node`` in DOF ``component``."""
+
+    node: int = eqx.field(static=True, default=0)
+    component: int = eqx.field(static=True, default=0)
+
+    def __call__(self, physics, model, state):
+        return state.frame.v[self.node, self.component]
+
+
 class NodeRotation(Probe):
     """Rotation (rad) of ``node`` about z (2D: its angle; 3D: the z-axis angle of its rotation
     matrix, atan2(R₁₀, R₀₀), meaningful for rotations mostly about z)."""

@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import equinox as eqx
 
 from ..coupling.probes import EnergyExcess, InterfaceForce
 from ..frame import spec as fs
-from ..frame.probes import NodeDisplacement, NodeRotation
+from ..frame.probes import NodeDisplacement, NodePosition, NodeRotation, NodeVelocity
 from ..probes import Probe
 from ..scene import CouplingSpec, FluidBlock, FluidSpec, Polyline, Scene, WallSpec
 from ..sph.probes import CGIterations, KineticEnergy
@@ -123,6 +124,38 @@ def floating_beam(*, depth: float = 0.3, tank_width: float = 0.9, length: float 
         params=dict(depth=depth, tank_width=tank_width, length=length, thickness=thickness,
                     rho=rho, E=E, nu=nu, dx=dx, members=members, damping=damping,
                     release=release, iterations=iterations, dt=dt, t_end=t_end),
+    )
+
+
+def falling_beam(*, drop_height: float = 0.1, depth: float = 0.3, tank_width: float = 0.9,
+                 length: float = 0.3, thickness: float = 0.1, rho: float = 491.0,
+                 dx: float = 0.01, iterations: int = 3, t_end: float = 1.5,
+                 dtype: str = "float64") -> Scene:
+    """The paper's first validation (§4): a timber beam dropped flat from ``drop_height`` (m, its
+    bottom face above still water) into the ``floating_beam`` tank. It falls, enters, is
+    decelerated, comes up and floats at its draft. Probes ``z_com`` (m, the beam's middle node),
+    ``velocity`` (m/s, its vertical velocity), ``draft`` and the fluid's load on it."""
+    if not drop_height >= 0:
+        raise ValueError(f"falling_beam: drop_height={drop_height!r} m; give a height ≥ 0")
+    base = floating_beam(depth=depth, tank_width=tank_width, length=length, thickness=thickness,
+                         rho=rho, dx=dx, iterations=iterations, t_end=t_end, dtype=dtype)
+    nodes = tuple((x, y + drop_height) for x, y in base.frame.nodes)
+    mid = len(nodes) // 2
+    impact = math.sqrt(2.0 * G * drop_height)
+    fluid = dataclasses.replace(base.fluid, expected_speed=max(base.fluid.expected_speed, 2.0 * impact))
+    top = max(y for _, y in nodes) + 0.5 * thickness
+    if top > base.domain[1][1]:
+        raise ValueError(f"falling_beam: drop_height={drop_height} m lifts the beam out of the "
+                         f"tank (its top at {top:.3g} m); drop it from lower or deepen the tank")
+    probes = (NodePosition(name="z_com", node=mid, component=1),
+              NodeVelocity(name="velocity", node=mid, component=1)) + tuple(
+        p for p in base.probes if p.name in ("draft", "interface_fy", "kinetic_energy",
+                                             "energy_excess", "cg_iterations"))
+    return base.replace(
+        name="falling_beam", frame=dataclasses.replace(base.frame, nodes=nodes), fluid=fluid,
+        probes=probes,
+        params=dict(drop_height=drop_height, depth=depth, tank_width=tank_width, length=length,
+                    thickness=thickness, rho=rho, dx=dx, iterations=iterations, t_end=t_end),
     )
 
 
