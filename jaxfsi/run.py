@@ -77,6 +77,14 @@ def _with_more_fluid_room(physics, capacity: str):
     return eqx.tree_at(lambda p: p.fluid, physics, dataclasses.replace(fluid, **{capacity: grown}))
 
 
+def _with_more_contact_pairs(physics):
+    """The same physics with half as many again candidate element pairs for contact (a multiple
+    of 8, the broad phase's chunk)."""
+    frame = physics.frame
+    grown = -(-(frame.contact_pairs + max(frame.contact_pairs // 2, 8)) // 8) * 8
+    return eqx.tree_at(lambda p: p.frame, physics, dataclasses.replace(frame, contact_pairs=grown))
+
+
 def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_active=None):
     """One chunk; on a recoverable overflow re-allocate from the chunk's start and re-run.
     Returns the new state, the run time, the re-allocations and the physics (more candidate slots
@@ -87,7 +95,8 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
                None if physics.walls is None else physics.walls.candidate_capacity,
                None if physics.fluid is None else (physics.fluid.wall_rows,
                                                    physics.fluid.wall_links,
-                                                   physics.fluid.ppe_slots))
+                                                   physics.fluid.ppe_slots),
+               None if physics.frame is None else physics.frame.contact_pairs)
         if key not in compiled:
             t0 = time.perf_counter()
             compiled[key] = _chunk.lower(physics, model, state, n_steps,
@@ -100,12 +109,12 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
                                                   jnp.int32(active)))
         elapsed = time.perf_counter() - t0
         fresh = ErrorBit(int(new.errors) & ~int(state.errors))
-        if not (fresh & RECOVERABLE) or state.nbrs is None:
+        if not (fresh & RECOVERABLE):
             return new, elapsed, reallocations, physics
         if reallocations >= max_reallocations:
             raise SimulationError(
-                f"neighbour lists still overflow after {reallocations} re-allocations at step "
-                f"{int(state.step)}: {describe(fresh)}"
+                f"neighbour or contact lists still overflow after {reallocations} re-allocations at "
+                f"step {int(state.step)}: {describe(fresh)}"
             )
         reallocations += 1
         if fresh & ErrorBit.CANDIDATE_OVERFLOW:
@@ -116,6 +125,8 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
             physics = _with_more_fluid_room(physics, "wall_links")
         if fresh & ErrorBit.PPE_SLOTS_OVERFLOW:
             physics = _with_more_fluid_room(physics, "ppe_slots")
+        if fresh & ErrorBit.CONTACT_OVERFLOW:
+            physics = _with_more_contact_pairs(physics)
         if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
             state = _with_new_neighbours(physics, state, reallocations)
 

@@ -11,6 +11,7 @@ import jax
 import numpy as np
 import pytest
 
+import jaxfsi as jf
 from jaxfsi.frame import build_frame, contact, frame_step, run_frame
 from jaxfsi.frame import spec as fs
 from jaxfsi.frame.assembly import lumped_mass
@@ -282,3 +283,16 @@ def test_debris_beam_thrown_into_column(dtype):
     assert np.min(x[:, 4, 0]) < -0.1  # the column took the blow
     energy = np.asarray(hist.kinetic, float) + np.asarray(hist.elastic, float)
     assert energy[-1] < 0.2 * float(st.kinetic)
+
+
+def test_run_grows_the_contact_pair_capacity_and_reruns():
+    """jf.run meets CONTACT_OVERFLOW by growing the pair capacity and re-running the chunk: the
+    result equals a run that had room from the start (to 1e-10 m) and carries no error."""
+    scene = sf.beam_collision(gap=0.0005)
+    tight = scene.replace(frame=dataclasses.replace(
+        scene.frame, contact=dataclasses.replace(scene.frame.contact, pair_capacity=1)))
+    t_end = 20 * scene.dt
+    grown = jf.run(tight, t_end=t_end, save_dt=t_end, progress=False)
+    roomy = jf.run(scene, t_end=t_end, save_dt=t_end, progress=False)
+    assert int(grown.state.errors) == 0 and grown.summary["neighbour_reallocations"] >= 1
+    np.testing.assert_allclose(np.asarray(grown.state.frame.x), np.asarray(roomy.state.frame.x), atol=1e-10)
