@@ -21,8 +21,9 @@ def simulate(physics, model, state, n_steps: int, *, checkpoint: bool = False):
 
     ``checkpoint``: for reverse mode, run the steps as ⌈√n⌉ chunks of ⌈√n⌉ steps, each under
     ``jax.checkpoint``; the backward pass keeps the states at chunk boundaries and recomputes
-    one chunk at a time, so its memory grows as √n instead of n, for about one more forward
-    pass of time. It changes nothing in a forward run but the loop's shape.
+    one chunk at a time, so its memory grows as √n instead of n, for one more forward pass of
+    computation (``benchmarks/grad_cost.py``). It changes nothing in a forward run but the
+    loop's shape.
     """
     if checkpoint and n_steps > 1:
         return _checkpointed(physics, model, state, n_steps)
