@@ -204,8 +204,9 @@ class FrameSpec:
         initial_velocity: per-node initial velocities (one entry per DOF), or None for rest.
         newton_max_iter: cap on equilibrium iterations per step (static, sets the loop bound).
         newton_tol: relative residual tolerance of the equilibrium iterations.
-        newton_fixed_iterations: always run ``newton_max_iter`` iterations (a fixed count, so that
-            reverse-mode gradients can cross the step; DESIGN.md §9).
+        newton_fixed_iterations: always run ``newton_max_iter`` iterations (a fixed count).
+            Gradients do not need it: the step is differentiated by the implicit function
+            theorem at the converged state either way (``docs/gradients.md``).
         linear_solver: how each equilibrium iteration solves its linear system: "dense" (LU of
             the assembled tangent), "matrix_free" (block-Jacobi preconditioned CG in 2D, BiCGStab
             in 3D, on element blocks; memory linear in the elements) or "auto": matrix-free when
