@@ -166,7 +166,7 @@ def test_nodal_loads_balance_the_link_forces_exactly():
     force = jax.random.normal(k2, (n_links, 2))
     point = jax.random.uniform(k3, (n_links, 2), minval=-0.3, maxval=1.3)
     loads = WallLoads(force=None, moment=None, power=None, link_force=force, link_point=point,
-                      link_feature=feature)
+                      link_feature=feature, link_power=jnp.zeros(n_links))
     width = 0.5
     out = nodal_loads(coupling, CouplingModel(width=jnp.full(2, width), relaxation=jnp.asarray(0.5)), frame, walls, loads, 3)
     live = (feature < wphys.n_features)[:, None]
