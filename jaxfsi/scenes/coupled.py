@@ -12,7 +12,7 @@ from ..coupling.probes import EnergyExcess, InterfaceForce
 from ..frame import spec as fs
 from ..frame.probes import NodeDisplacement, NodePosition, NodeRotation, NodeVelocity
 from ..probes import Probe
-from ..scene import CouplingSpec, FluidBlock, FluidSpec, Polyline, Scene, WallSpec
+from ..scene import CouplingSpec, FluidBlock, FluidSpec, Numerics, Polyline, Scene, WallSpec
 from ..sph.probes import CGIterations, KineticEnergy
 from .fluid import G, _dt, piston_bore
 
@@ -51,6 +51,9 @@ def retaining_column(*, depth: float = 0.2, width: float = 0.2, dx: float = 0.01
         domain=((-margin, -margin), (width + thickness + 5 * dx + margin, height + margin)),
         gravity=(0.0, -G), fluid=fluid, walls=WallSpec(polygons=(tank,)), frame=frame,
         probes=probes, dtype=dtype,
+        # a particle in the corner at the column's foot sees the floor, the face, the corner and
+        # the next face segments: more than the default four candidate slots
+        numerics=Numerics(candidate_capacity=8),
         params=dict(depth=depth, width=width, dx=dx, thickness=thickness, height=height, E=E,
                     nu=nu, rho=rho, members=members, dt=dt, t_end=t_end),
     )
