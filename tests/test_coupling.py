@@ -297,9 +297,10 @@ def test_floating_beam_holds_its_draft():
 
 def test_soft_column_is_stable_with_coupling_iterations():
     """A column of E = 3.2e7 Pa, whose fluid added mass outweighs its own (a single CSS pass
-    blows up within 20 steps), runs 0.25 s with four passes per step: no error, and the tip
-    swings about the static deflection within the bound a suddenly applied load allows
-    (0 to 2×; measured 0.21–1.72×, period 0.093 s against 0.078 s dry)."""
+    overshoots to 2.27× the static deflection, beyond what a sudden load allows: energy put in),
+    runs 0.25 s with four passes per step: no error, and the tip swings about the static
+    deflection within the bound a suddenly applied load allows (0 to 2×; measured 0.21–1.72×,
+    period 0.093 s against 0.078 s dry)."""
     depth, E = 0.2, 3.2e7
     scene = retaining_column(depth=depth, dx=depth / 20, E=E, t_end=0.25).replace(
         coupling=jf.CouplingSpec(iterations=4))
