@@ -8,7 +8,7 @@ import numpy as np
 
 from ..frame.build import _mesh
 from ..scene import Scene, WallSpec
-from .surface2d import MemberSurfaces, member_surfaces, section_extent
+from .surface2d import MemberSurfaces, member_surfaces
 from .energy import system_energy
 from .transfer import place_walls
 from .types import CouplingModel, CouplingPhysics, CouplingState
@@ -42,12 +42,9 @@ def coupled_walls(scene: Scene, support: float) -> tuple[WallSpec, MemberSurface
 def build_coupling(scene: Scene, surfaces: MemberSurfaces, frame_phys, frame_state, walls_state):
     """The coupling's (physics, model, state) and the walls placed on the frame's initial
     configuration (with its initial velocity)."""
-    spec = scene.frame
-    _, conn, member_of, _ = _mesh(spec, scene.dim)
     dtype = walls_state.vertices.dtype
-    width = np.zeros(frame_phys.n_elements)
-    width[: len(conn)] = [section_extent(spec.sections[spec.members[m].section],
-                                         spec.members[m].section)[1] for m in member_of]
+    width = np.zeros(frame_phys.n_elements)  # spare element slots: no surface, no load
+    width[: len(surfaces.element_width)] = surfaces.element_width
     cstate = CouplingState(
         vertex_node=jnp.asarray(surfaces.vertex_node),
         vertex_offset=jnp.asarray(surfaces.vertex_offset, dtype),

@@ -44,6 +44,7 @@ class MemberSurfaces:
         solids: the members' union (a shapely geometry) in the reference configuration, to
             carve the initial fluid out of.
         thinnest: the smallest in-plane depth d of a member (m).
+        element_width: (elements,) each element's out-of-plane width b (m).
     """
 
     polylines: tuple[Polyline, ...]
@@ -52,6 +53,7 @@ class MemberSurfaces:
     segment_element: np.ndarray
     solids: object
     thinnest: float
+    element_width: np.ndarray
 
 
 def section_extent(section, index: int) -> tuple[float, float]:
@@ -72,7 +74,7 @@ def _on_polyline(point, polylines, tol) -> bool:
                for p in polylines)
 
 
-def _member_solid(spec: FrameSpec, m_index: int, nodes, walls, scale):
+def _member_solid(spec: FrameSpec, m_index: int, nodes, walls, tol):
     """The rectangle a member sweeps, lengthened by d/2 past an end where other members meet it
     (so that the joint is solid: an L-joint's outer corner is filled, not notched) or where a
     supported end stands on a fixed wall (so that the outline crosses the wall's line and can be
@@ -85,7 +87,7 @@ def _member_solid(spec: FrameSpec, m_index: int, nodes, walls, scale):
     valence = np.bincount([n for mm in spec.members for n in (mm.a, mm.b)], minlength=len(nodes))
     ends = []
     for node, x, outward in ((m.a, xa, -e), (m.b, xb, e)):
-        grow = valence[node] > 1 or (node in supported and _on_polyline(x, walls, SNAP * scale))
+        grow = valence[node] > 1 or (node in supported and _on_polyline(x, walls, tol))
         ends.append(x + outward * (0.5 * d if grow else 0.0))
     n = np.array([-e[1], e[0]]) * 0.5 * d
     return Polygon([ends[0] - n, ends[1] - n, ends[1] + n, ends[0] + n])
@@ -220,11 +222,11 @@ def member_surfaces(spec: FrameSpec, nodes, conn, member_of, walls: tuple[Polyli
         conn: (elements, 2) element end nodes; member_of: (elements,) each element's member.
         walls: the scene's fixed (or prescribed-motion) polylines.
     """
-    scale = float(np.max(np.ptp(nodes, axis=0))) or 1.0
+    scale = float(np.max(np.ptp(nodes, axis=0)))
     for m in spec.members:
         section_extent(spec.sections[m.section], m.section)
     tol = SNAP * max(scale, 1.0)
-    solids = shapely.union_all([_member_solid(spec, k, nodes, walls, scale) for k in range(len(spec.members))])
+    solids = shapely.union_all([_member_solid(spec, k, nodes, walls, tol) for k in range(len(spec.members))])
     rings = _clockwise_rings(solids, _side_points(spec, nodes, conn, member_of), tol)
 
     polylines, member_flags, used = [], [], set()
@@ -271,6 +273,8 @@ def member_surfaces(spec: FrameSpec, nodes, conn, member_of, walls: tuple[Polyli
         polylines=tuple(polylines), vertex_node=vertex_node, vertex_offset=vertex_offset,
         segment_element=np.asarray(seg_element, np.int32), solids=solids,
         thinnest=min(section_extent(spec.sections[m.section], m.section)[0] for m in spec.members),
+        element_width=np.array([section_extent(spec.sections[spec.members[m].section],
+                                               spec.members[m].section)[1] for m in member_of]),
     )
 
 

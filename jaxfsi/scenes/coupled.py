@@ -176,7 +176,7 @@ def bore_on_frame(*, depth: float = 0.3, water_length: float = 2.0, length: floa
     kinetic energy."""
     base = piston_bore(depth=depth, water_length=water_length, length=length, dx=dx,
                        peak_velocity=peak_velocity, t_end=t_end, dtype=dtype)
-    if not water_length < frame_at - 0.5 * section and frame_at + span + section < length:
+    if not (water_length < frame_at - 0.5 * section and frame_at + span + section < length):
         raise ValueError(f"bore_on_frame: frame_at={frame_at} m must stand on the dry bed, beyond "
                          f"the water ({water_length} m) and inside the tank ({length} m)")
     x0, x1 = frame_at, frame_at + span

@@ -254,7 +254,7 @@ def wall_loads(per_triple_accel, mass, wp: WallPairs, n_features: int, guard: Gu
     force = jax.ops.segment_sum(f_link, links.feature, num_segments=n_features + 1)
     power = -jnp.sum(f_triple * wp.v_wall) - jnp.sum(f_guard * guard.v_wall)
     p_link = (-jnp.sum(f_triple * wp.v_wall, axis=(1, 2))
-              - jnp.sum(guard_link * jnp.where(real[:, None], guard.v_wall[row, links.slot], 0.0), 1))
+              - jnp.sum(guard_link * guard.v_wall[row, links.slot], axis=1))
     return force[:n_features], f_link, power, p_link
 
 
