@@ -1,11 +1,14 @@
 """Impact pressure on the far wall of a 2D dam break against Buchner 2002 (``scenes.wall_impact``).
 
 A column 2H wide and H = 0.6 m high at the left wall of a dry tank 5.366 H long; the far wall's
-pressure at several heights (``jaxfsi.probes.wall_pressure``, the kernel fit at the wall) at every
-step, at three spacings. Against the experiment's sensor at 0.2 H (``jaxfsi/data``, digitised;
-T = t·sqrt(g/H), which the arrival confirms, see the file's header): the arrival (first rise
-through 0.2 ρgH), the plateau (mean over T 4–6 and over T 3–4, 4–5, 5–6) and the peak (largest 5 ms
-running mean).
+pressure at several heights at every step, at three spacings, read two ways
+(``jaxfsi.probes.wall_pressure``): the kernel fit of the particles' pressure at the wall
+(``p_<h>``) and the wall's reaction over a 2dx patch (``r_<h>``), the sensor's reading (it holds
+the part of the load that the ghosts' pressure head and the guard carry, which the particles'
+pressure lacks; ``scenes.wall_impact``). Against the experiment's sensor at 0.2 H (``jaxfsi/data``,
+digitised; T = t·sqrt(g/H), which the arrival confirms, see the file's header), both readings:
+the arrival (first rise through 0.2 ρgH), the plateau (mean over T 4–6 and over T 3–4, 4–5, 5–6)
+and the peak (largest 5 ms running mean).
 
     python benchmarks/impact_pressure.py                    # H/20, H/40, H/80: tens of minutes
     python benchmarks/impact_pressure.py --resolutions 20 40
@@ -28,6 +31,7 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parent / "results"
 G, HEIGHT = 9.81, 0.6
 SENSORS = (0.01, 0.1, 0.2, 0.27)
+REACTIONS = (0.1, 0.2, 0.3)  # 2dx patches side by side at H/20
 ARRIVAL_LEVEL = 0.2  # ρgH: above the digitised noise before the impact (±0.16)
 RUNNING_MEAN_S = 0.005
 
@@ -68,7 +72,7 @@ def run_case(per_height: int, *, t_end_T: float = 6.0) -> dict:
 
     dx = HEIGHT / per_height
     scene = jf.scenes.wall_impact(height=HEIGHT, dx=dx, sensor_heights=SENSORS,
-                                  t_end=t_end_T / math.sqrt(G / HEIGHT))
+                                  reaction_heights=REACTIONS, t_end=t_end_T / math.sqrt(G / HEIGHT))
     start = time.time()
     res = jf.run(scene, save_dt=scene.dt, progress=False)
     wall = time.time() - start
@@ -76,10 +80,10 @@ def run_case(per_height: int, *, t_end_T: float = 6.0) -> dict:
     scale = 1000.0 * G * HEIGHT
     out = dict(dx=dx, particles=int(res.summary.get("particles", 0)) or None,
                steps=int(res.summary.get("steps", 0)), wall_s=wall, T=T.tolist())
-    for h in SENSORS:
-        p = res.series[f"p_{h:g}"] / scale
-        out[f"p_{h:g}"] = p.tolist()
-        out[f"metrics_{h:g}"] = metrics(T, p)
+    for key in [f"p_{h:g}" for h in SENSORS] + [f"r_{h:g}" for h in REACTIONS]:
+        p = res.series[key] / scale
+        out[key] = p.tolist()
+        out[f"metrics_{key}"] = metrics(T, p)
     return out
 
 
@@ -103,18 +107,20 @@ def main():
             continue
         finally:
             write(cases, failed, reference, T_exp, p_exp)
-        m = case["metrics_0.2"]
-        print(f"H/{n}: {case['steps']} steps in {case['wall_s']:.0f} s; at 0.2 H: arrival "
-              f"{m['arrival']:.3f} ({m['arrival'] / reference['arrival'] - 1:+.1%}), plateau 4–6 "
-              f"{m['plateau_4_6']:.3f} ({m['plateau_4_6'] / reference['plateau_4_6'] - 1:+.1%}), peak "
-              f"{m['peak']:.3f} ({m['peak'] / reference['peak'] - 1:+.1%})", flush=True)
+        for key in ("r_0.2", "p_0.2"):
+            m = case[f"metrics_{key}"]
+            print(f"H/{n}: {case['steps']} steps in {case['wall_s']:.0f} s; {key}: arrival "
+                  f"{m['arrival']:.3f} ({m['arrival'] / reference['arrival'] - 1:+.1%}), plateau 4–6 "
+                  f"{m['plateau_4_6']:.3f} ({m['plateau_4_6'] / reference['plateau_4_6'] - 1:+.1%}), "
+                  f"peak {m['peak']:.3f} ({m['peak'] / reference['peak'] - 1:+.1%})", flush=True)
 
 
 def write(cases, failed, reference, T_exp, p_exp):
     """The JSON (metrics, no series) and the PNG of the cases so far."""
     summary = dict(reference_metrics=reference, machine=platform.platform(),
-                   note="2 shared CPU cores; float64; kernel-fit pressure at the wall",
-                   cases={k: {kk: vv for kk, vv in v.items() if not kk.startswith(("T", "p_"))}
+                   note=("2 shared CPU cores; float64; metrics_p_<h>: kernel-fit pressure at the "
+                         "wall, metrics_r_<h>: the wall's reaction over a 2dx patch"),
+                   cases={k: {kk: vv for kk, vv in v.items() if not kk.startswith(("T", "p_", "r_"))}
                           for k, v in cases.items()}, failed=failed)
     (RESULTS / "impact_pressure.json").write_text(json.dumps(summary, indent=1))
     plot(cases, T_exp, p_exp)
@@ -131,7 +137,9 @@ def plot(cases, T_exp, p_exp):
         if h == 0.2:
             ax.plot(T_exp, p_exp, "k.", ms=3, label="Buchner 2002")
         for name, case in cases.items():
-            ax.plot(case["T"], case[f"p_{h:g}"], lw=0.8, label=f"jaxfsi {name}")
+            ax.plot(case["T"], case[f"p_{h:g}"], lw=0.8, label=f"jaxfsi {name}, kernel fit")
+            if h in REACTIONS:
+                ax.plot(case["T"], case[f"r_{h:g}"], lw=0.8, label=f"jaxfsi {name}, 2dx reaction")
         ax.set_ylabel(f"p/ρgH at {h:g} H")
         ax.set_ylim(-0.2, 2.0)
     axes[0].legend(fontsize=7)

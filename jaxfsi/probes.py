@@ -57,11 +57,16 @@ def wall_pressure(point, *, name: str, method: str = "kernel", walls=None,
 
     * ``"kernel"`` (the default): the kernel-weighted linear fit of the particles' pressure
       within the support, at the point (:class:`PointPressure`); exact for a hydrostatic field
-      even where the wall cuts the support, so it reads the pressure on the wall.
+      even where the wall cuts the support, so it reads the pressure on the wall in still or
+      slowly moving water. In an impact it reads low: it sees the particles' pressure only,
+      while part of the wall's load is carried by the mirrored pairs' pressure head (the
+      Neumann condition that stops a particle's approach within a step) and by the
+      impermeability guard (in Buchner's dam break at 0.2 H, a fifth of the plateau).
     * ``"reaction"``: the wall's reaction on the patch of length ``patch`` (m) centred on the
       point, along the wall's normal, over that length (:class:`WallPressure`): what a
-      pressure transducer of that diameter integrates. 2D; the wall must have vertices at the
-      patch's ends (``jaxfsi.walls.builders.with_sensor_patches``), given in ``walls``.
+      pressure transducer of that diameter integrates, all of the load included. 2D; the wall
+      must have vertices at the patch's ends (``jaxfsi.walls.builders.with_sensor_patches``),
+      given in ``walls``.
     """
     from .sph.probes import PointPressure, WallPressure
     from .walls.bodies import patch_segments

@@ -26,27 +26,49 @@ RHO, G = 1000.0, 9.81
 @pytest.fixture(scope="module")
 def buchner_run():
     """``wall_impact`` at H/20 (H = 0.6 m, 800 particles) to T = t·sqrt(g/H) = 6, the far wall's
-    pressure at 0.2 H recorded at every step, in units of ρgH."""
+    pressure at 0.2 H recorded at every step both ways, in units of ρgH: the reaction over a 2dx
+    patch (``r_0.2``, the sensor's reading) and the kernel fit of the particles' pressure
+    (``p_0.2``), with the experiment's metrics."""
     scene = jf.scenes.wall_impact(dx=impact_pressure.HEIGHT / 20, sensor_heights=(0.2,))
     res = jf.run(scene, save_dt=scene.dt, progress=False)
     T = res.series["t"] * math.sqrt(G / impact_pressure.HEIGHT)
-    return impact_pressure.metrics(T, res.series["p_0.2"] / (RHO * G * impact_pressure.HEIGHT))
+    scale = RHO * G * impact_pressure.HEIGHT
+    got = {key: impact_pressure.metrics(T, res.series[key] / scale) for key in ("r_0.2", "p_0.2")}
+    exp = impact_pressure.metrics(*impact_pressure.buchner())
+    for key, m in got.items():
+        print(key, {k: (round(m[k], 4), round(m[k] / exp[k] - 1, 4)) for k in exp})
+    return got["r_0.2"], exp
+
+
+def test_buchner_plateau(buchner_run):
+    """Buchner 2002's sensor at 0.2 H (jaxfsi/data, digitised), read as the wall's reaction on a
+    2dx patch: the mean over T 4–6 (the quasi-static run-up, which spacing resolves) within 10 %
+    of the experiment's. Measured −1.2 % (0.570 against 0.577 ρgH; +3.2 % at H/40); the kernel
+    fit of the particles' pressure reads 0.457 (−20.8 %; −15 % at H/40): over the plateau a fifth
+    to a third of the wall's load near the sensor is carried by the mirrored pairs' approach head
+    and the guard, which the particles' pressure does not contain."""
+    got, exp = buchner_run
+    assert abs(got["plateau_4_6"] / exp["plateau_4_6"] - 1) < 0.10
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured at H/20: arrival +7.3 % (late), plateau over T 4–6 −20.8 %, peak +51 % (1.33 "
-    "against 0.88 ρgH); at H/40 (benchmarks/impact_pressure.py) +0.6 %, −15.1 %, −18.1 %"))
-def test_buchner_arrival_plateau_and_peak(buchner_run):
-    """Buchner 2002's sensor at 0.2 H (jaxfsi/data, digitised): the first rise through 0.2 ρgH
-    within 5 % of the experiment's time (the surge's travel, which the instant release shortens
-    against the experiment's gate), the mean over T 4–6 within 10 % (the quasi-static run-up,
-    which spacing resolves), and the largest 5 ms running mean within 30 % (the impact itself,
-    which the experiment's sensor and the particles both smear)."""
-    exp = impact_pressure.metrics(*impact_pressure.buchner())
-    got = buchner_run
-    print({k: (round(got[k], 4), round(got[k] / exp[k] - 1, 4)) for k in exp})
+    "measured at H/20: first rise through 0.2 ρgH at T = 2.640, +5.3 % (late) against the "
+    "experiment's 2.508; +5.2 % at H/40 (benchmarks/impact_pressure.py): the run-up reaches the "
+    "patch 0.22 after the foot's rise, against 0.1 in the experiment"))
+def test_buchner_arrival(buchner_run):
+    """The first rise through 0.2 ρgH within 5 % of the experiment's time (the surge's travel,
+    which the instant release shortens against the experiment's gate)."""
+    got, exp = buchner_run
     assert abs(got["arrival"] / exp["arrival"] - 1) < 0.05
-    assert abs(got["plateau_4_6"] / exp["plateau_4_6"] - 1) < 0.10
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured at H/20: 1.580 against 0.879 ρgH, +80 % (the kernel fit: 1.330, +51 %); at H/40 "
+    "(benchmarks/impact_pressure.py) −2.8 %, within the bound"))
+def test_buchner_peak(buchner_run):
+    """The largest 5 ms running mean within 30 % of the experiment's (the impact itself, which the
+    experiment's sensor and the particles both smear)."""
+    got, exp = buchner_run
     assert abs(got["peak"] / exp["peak"] - 1) < 0.30
 
 

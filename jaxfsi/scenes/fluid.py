@@ -201,14 +201,21 @@ def piston_bore(*, dim: int = 2, depth: float = 0.3, water_length: float = 2.0,
 
 def wall_impact(*, height: float = 0.6, dx: float | None = None, column_width: float | None = None,
                 tank_length: float | None = None, sensor_heights: tuple[float, ...] = (0.01, 0.1, 0.2, 0.27),
-                dt: float | None = None, t_end: float | None = None, relaxation: float = 0.005,
-                viscosity: float = 1.0e-6, dtype: str = "float64") -> Scene:
+                reaction_heights: tuple[float, ...] = (0.2,), dt: float | None = None,
+                t_end: float | None = None, relaxation: float = 0.005, viscosity: float = 1.0e-6,
+                dtype: str = "float64") -> Scene:
     """A 2D dam break hitting the far wall (Buchner 2002, as PySPH's and others' validations use
     it): a column ``column_width`` (default 2H) wide and H = ``height`` high at the left wall of a
     dry tank ``tank_length`` (default 5.366 H) long; default spacing H/40 and end T = t·sqrt(g/H)
-    = 6. Probes ``p_<h>``: the pressure on the far wall at heights h·H
-    (``jaxfsi.probes.wall_pressure``, the kernel fit at the wall), and ``front``."""
+    = 6. Probes ``p_<h>``: the pressure on the far wall at heights h·H of ``sensor_heights``
+    (``jaxfsi.probes.wall_pressure``, the kernel fit of the particles' pressure at the wall);
+    ``r_<h>``: at heights h·H of ``reaction_heights``, the wall's reaction over a patch 2dx long
+    centred there (``wall_pressure(method="reaction")``; the far wall gets the patches' vertices,
+    flat joints). The reaction is the sensor's reading in an impact: it includes the part of the
+    wall's load that the ghosts' pressure head and the impermeability guard carry, which the
+    particles' own pressure, hence the kernel fit, does not contain. And ``front``."""
     from ..probes import wall_pressure
+    from ..walls.builders import with_sensor_patches
 
     dx = dx or height / 40.0
     width = column_width or 2.0 * height
@@ -219,13 +226,19 @@ def wall_impact(*, height: float = 0.6, dx: float | None = None, column_width: f
     speed = 2.0 * math.sqrt(G * height)
     fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0), (width, height)),), dx=dx,
                       relaxation=relaxation, viscosity=viscosity, expected_speed=speed)
+    walls = _tank((length,), rim)
+    patches = [(length, h * height) for h in reaction_heights]
+    walls = WallSpec(polygons=(with_sensor_patches(walls.polygons[0], patches, 2.0 * dx),))
     probes = (SurgeFront(name="front", back_wall=0.0, bed=0.0, dx=dx),
               *(wall_pressure((length, h * height), name=f"p_{h:g}") for h in sensor_heights),
+              *(wall_pressure(point, name=f"r_{h:g}", method="reaction", walls=walls, patch=2.0 * dx)
+                for h, point in zip(reaction_heights, patches)),
               KineticEnergy(name="kinetic_energy"), CGIterations(name="cg_iterations"))
     return Scene(
         name="wall_impact", dim=2, dt=dt or _dt(dx, speed, 0.9),
         t_end=t_end or 6.0 / math.sqrt(G / height), domain=_domain((length,), rim, 3 * dx),
-        gravity=_gravity(2), fluid=fluid, walls=_tank((length,), rim), probes=probes, dtype=dtype,
+        gravity=_gravity(2), fluid=fluid, walls=walls, probes=probes, dtype=dtype,
         params=dict(height=height, dx=dx, column_width=width, tank_length=length,
-                    sensor_heights=sensor_heights, dt=dt, t_end=t_end),
+                    sensor_heights=sensor_heights, reaction_heights=reaction_heights, dt=dt,
+                    t_end=t_end),
     )
