@@ -65,9 +65,12 @@ def _with_new_neighbours(physics, state, growth: int):
 
 
 def _with_more_candidates(physics):
-    """The same physics with 4 more candidate-feature slots per particle (a static shape)."""
-    walls = dataclasses.replace(physics.walls,
-                                candidate_capacity=physics.walls.candidate_capacity + 4)
+    """The same physics with half as many again candidate-feature slots per particle, at least 4
+    more (a static shape). Growing by a fraction, not a fixed count, lets a scene whose particles
+    see many more features than the build guessed (a thin member cut into many short elements,
+    seen whole by a coarse particle's support) reach its need within the re-allocations allowed."""
+    now = physics.walls.candidate_capacity
+    walls = dataclasses.replace(physics.walls, candidate_capacity=now + max(now // 2, 4))
     return eqx.tree_at(lambda p: p.walls, physics, walls)
 
 
