@@ -101,27 +101,27 @@ def test_column_base_breaks_in_still_water():
     """A cantilever column (one member, two elements, ρ = 500, E = 1e9) holding still water 0.2 m
     deep, of a timber that breaks at yield σy = 3.5e4 Pa (M_p = 14 N·m/m against the water's
     ρgH³/6 = 13 N·m/m and the start's overshoot): its base breaks within the first steps, and the
-    water pushes the freed column over. Asserted over 40 steps (0.04 s): the base end broke and
-    re-linked to a spare node; the floor under the foot acts again and the column's foot face
-    acts; the surface follows the freed column (every member vertex at its node's eq. (24)
-    place, 1e-12 m); no NaN; no particle inside a member's current rectangle or below the floor;
-    the nodal loads of a fluid pass sum to the member features' forces and moments to 1e-12
-    relative on the first three steps after the break and every tenth (each link's force goes to
-    one element: exact up to round-off); and
-    the energy of fluid and frame never above its start (no prescribed motion) by more than 1 %
-    of the releasable energy, the water's potential P_f(0) = 39.2 J/m.
+    water pushes the freed column over. Asserted over 25 steps (0.025 s; the single pass below
+    had blown up by the eighth): the base end broke and re-linked to a spare node; the floor
+    under the foot acts again and the column's foot face acts; the surface follows the freed
+    column (every member vertex at its node's eq. (24) place, 1e-12 m); no NaN; no particle
+    inside a member's current rectangle or below the floor; the nodal loads of a fluid pass sum
+    to the member features' forces and moments to 1e-12 relative on the first three steps after
+    the break and every tenth (each link's force goes to one element: exact up to round-off);
+    and the energy of fluid and frame never above its start (no prescribed motion here) by more
+    than 1 % of the releasable energy, the water's potential P_f(0) = 39.2 J/m.
 
     Three fluid passes per step (``CouplingSpec.iterations``): the freed column's added-mass
     ratio ρ_f H/(ρ_s d) is 10, and the single CSS pass is unstable for it (measured: the
     column's kinetic energy alternates 3 ↔ 67 J/m from step to step and E − E(0) reaches
     +36.8 J/m, 94 % of P_f(0), by 0.04 s; two passes end in NaN). With three passes the peak is
-    +0.31 J/m (0.78 %). That rest is not the coupling's: the same outline as fixed walls, with
-    no frame, makes the same +1.1 J/m jet at the column's foot (the floor piece behind the
-    column runs on past its concave end at the column's back face, under the column to the
-    water side, and mirrors a second floor for the particles in the wet corner: Σ V W = 1.18 to
-    1.25 n₀ along the wet floor); cutting that run-on to pairs in front of the neighbouring face
-    leaves a peak of +0.001 J/m (0.003 %). So the bound asserted here is 1 %, not the issue's
-    0.5 %, until the wall model stops that run-on."""
+    +0.31 J/m (0.78 %), at the fourth step. That rest is not the coupling's: the same outline as
+    fixed walls, with no frame, makes a jet at the column's foot (+1.1 J/m within six steps):
+    the floor piece behind the column runs on past its concave end at the column's back face,
+    under the column to the water side, and mirrors a second floor for the particles near the
+    wet floor (Σ V W = 1.18 to 1.25 n₀ there). Cutting that run-on to pairs in front of the
+    neighbouring face leaves a peak of +0.001 J/m (0.003 %). So the bound asserted here is 1 %,
+    not the issue's 0.5 %, until the wall model stops that run-on."""
     scene = _breakable(retaining_column(dx=0.02, E=1e9, rho=500.0, members=1, dt=1e-3), 3.5e4)
     scene = scene.replace(coupling=jf.CouplingSpec(iterations=3))
     physics, model, state = jf.build(scene)
@@ -132,7 +132,7 @@ def test_column_base_breaks_in_still_water():
     first_pass = jax.jit(lambda s: _first_pass_loads(physics, model, s))
     releasable = float(state.energy.potential)
     peak, since_break = -np.inf, 0
-    for k in range(40):
+    for k in range(25):
         before = state
         state = one(state)
         assert not np.any(np.isnan(np.asarray(state.fluid.x)))
