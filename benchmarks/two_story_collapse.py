@@ -3,7 +3,10 @@
 Δt and Δt/2, float64, by the frame driver.
 
 Per run: the error bits, the fracture events (time, element, end), the highest and lowest node,
-the smallest contact gap (walls and members), the largest cumulative contact work, the
+the lowest point of any member's square section (below 0: a piece in the floor; in 3D bounded by
+half the section's diagonal), the smallest
+contact gap (walls and members; the pieces of a separated joint overlap by the joint's geometry,
+which saturates it at −d_c), the largest cumulative contact work, the
 stabilising force's booked work, and the energy excess K + U + D_p − E_events − (W − W_contact):
 the energy above the start plus the work of gravity, the lateral load and the release forces.
 
@@ -38,11 +41,18 @@ def measure(dim: int, dt: float, t_end: float) -> dict:
     broken, times = np.asarray(hist.broken[-1]), np.asarray(hist.fracture_time[-1])
     events = sorted((float(times[e, k]), int(e), int(k)) for e, k in zip(*np.nonzero(broken)))
     x = np.asarray(hist.x)
+    conn = np.asarray(hist.conn)[:, np.asarray(mo.mask)]
+    ends = x[np.arange(x.shape[0])[:, None, None], conn]  # (steps, el, 2, dim)
+    chord = ends[:, :, 1] - ends[:, :, 0]
+    # the section's reach below the axis: ½ d |cos θ| in the plane, at most half its diagonal in 3D
+    reach = (np.abs(chord[..., 0]) / np.linalg.norm(chord, axis=-1) if dim == 2 else np.sqrt(2.0))
+    surface = np.min(ends[..., 1], axis=-1) - 0.5 * scene.params["side"] * reach
     work, contact = np.asarray(hist.external_work), np.asarray(hist.contact.work)
     excess = (np.asarray(hist.kinetic) + np.asarray(hist.elastic) + np.asarray(hist.plastic_dissipation)
               - np.asarray(hist.event_energy) - (work - contact))
     return dict(dim=dim, dt=dt, t_end=t_end, errors=describe(int(err)), seconds=wall, fractures=events,
                 highest_node=float(x[..., 1].max()), lowest_node=float(x[..., 1].min()),
+                lowest_surface=float(surface.min()),
                 min_gap=float(np.min(hist.contact.min_gap)), max_contact_work=float(contact.max()),
                 stabilisation_work=float(np.asarray(hist.contact.stabilisation_work)[-1]),
                 max_energy_excess=float(excess.max()), load_work=float((work - contact).max()))

@@ -24,10 +24,13 @@ Choices where the paper is terse (DESIGN.md §4):
 * The normal is the wall's (for a plane, (16) with n_b the wall normal and n_a the particle's is
   only an approximation of it at tilted contact).
 * Stabilising force f^s (explicit form): a penetrated pair (gap g < 0) is pushed out so that its
-  normal velocity after the impulse reaches at least −g / (k Δt), k = ``stabilisation_steps``:
-  f^s = m_ab max(0, −g/(k Δt) − u⁺)/Δt, u⁺ the normal velocity after the impulse of (15). It adds
-  no energy to a rebound faster than the push-out speed; its work is booked in
+  normal velocity after the impulse reaches at least min(−g / (k Δt), v_s), k =
+  ``stabilisation_steps``, v_s a speed independent of Δt (:func:`push_out_limit`):
+  f^s = m_ab max(0, min(−g/(k Δt), v_s) − u⁺)/Δt, u⁺ the normal velocity after the impulse of (15).
+  It adds no energy to a rebound faster than the push-out speed; its work is booked in
   ``ContactState.stabilisation_work``.
+* All sets of a step (an element on a wall, two members) are sized alone here, then scaled
+  together (:mod:`.simultaneous`) so that together they add no kinetic energy.
 * Friction (17)(18) with the predicted tangential velocity; the moment of every contact force is
   transferred in full, (x_a − x_{i,a}) × f^c, not only its part about the element axis (19), so that
   the contact force and moment balance exactly (a departure from the paper).
@@ -186,31 +189,45 @@ def to_nodes(dim, f, arm, w):
     return jnp.einsum("...sk,...sd->...kd", w, per_station)
 
 
-def forces(fphys, fmodel, fstate, compliance, *, dt):
+def forces(fphys, fmodel, fstate, compliance, k_e, *, dt):
     """All contact forces on the frame for the step from t to t + Δt, as nodal forces and moments
     (N, N·m): (total, stabilising part, contact state with the pair count and the smallest gap to
     a wall or between members (its work fields are left for :func:`book`), error bits). Walls and
     member–member contact are traced only where the scene has them. ``compliance``: the elements'
     (M_e + β Δt² K_e)⁻¹ and M_e⁻¹ (:func:`.effective_mass.element_compliance`), which size the
-    walls' impulses."""
-    from . import broadphase, member_contact  # they build on this module's particles
+    walls' impulses; each set's impulse is then rescaled with all the others by
+    :mod:`.simultaneous`, through the whole frame's operator from the element tangents ``k_e``."""
+    from . import broadphase, member_contact, simultaneous  # they build on this module's particles
 
     dtype = fstate.x.dtype
     v_pred = predicted_velocity(fmodel, fstate, dt)
     zero = jnp.zeros((fphys.n_nodes, fphys.ndof), dtype)
-    total, stab, pairs, min_gap, errors = zero, zero, jnp.int32(0), jnp.asarray(jnp.inf, dtype), jnp.int32(0)
+    sets, pairs, min_gap, errors = [], jnp.int32(0), jnp.asarray(jnp.inf, dtype), jnp.int32(0)
     if fphys.n_walls:
-        total, stab, pairs, min_gap = wall_forces(fphys, fmodel, fstate, v_pred, compliance, dt=dt)
+        f_n, f_t, f_s, pairs, min_gap = wall_forces(fphys, fmodel, fstate, v_pred, compliance, dt=dt)
+        conn = jnp.broadcast_to(fstate.conn, f_n.shape[:-1])  # (W, el, 2): each set on its element's ends
+        flat = lambda a: a.reshape((-1,) + a.shape[-2:])  # noqa: E731
+        sets.append((flat(f_n), flat(f_t), flat(f_s), conn.reshape(-1, 2)))
     if fphys.contact_pairs:
         cm = fmodel.contact
         reach = jnp.max(_safe_norm(cm.ring), axis=1) + 0.5 * cm.diameter
         travel = 2.0 * dt * _safe_norm(v_pred[:, : fphys.dim])  # margin for the step's acceleration
         cand, valid, count = broadphase.candidate_pairs(fstate.x, fstate.conn, fmodel.mask, reach, travel,
                                                         fphys.contact_pairs)
-        f_m, s_m, n_m, gap_m = member_contact.member_forces(fphys, fmodel, fstate, v_pred, reach, cand, valid,
-                                                            dt=dt)
-        total, stab, pairs, min_gap = total + f_m, stab + s_m, pairs + n_m, jnp.minimum(min_gap, gap_m)
+        f_n, f_t, f_s, n_m, gap_m = member_contact.member_forces(fphys, fmodel, fstate, v_pred, reach, cand, valid,
+                                                                 dt=dt)
+        flat = lambda a: a.reshape((a.shape[0], -1) + a.shape[3:])  # noqa: E731  (c, 4 element ends, …)
+        sets.append((flat(f_n), flat(f_t), flat(f_s), fstate.conn[cand].reshape(cand.shape[0], -1)))
+        pairs, min_gap = pairs + n_m, jnp.minimum(min_gap, gap_m)
         errors = flag(count > fphys.contact_pairs, ErrorBit.CONTACT_OVERFLOW)
+    n = fphys.n_nodes * fphys.ndof
+    dense = lambda f, nodes: jax.vmap(lambda f, nodes: zero.at[nodes].add(f).reshape(-1))(f, nodes)  # noqa: E731
+    normal, slip_f, push = (jnp.concatenate([dense(s[k], s[3]) for s in sets]) for k in range(3))  # (sets, n)
+    a_inv = simultaneous.step_inverse(fphys, fmodel, fstate.conn, k_e, dt)
+    e = fmodel.contact.restitution
+    alpha = simultaneous.scales(normal, v_pred.reshape(-1), a_inv, e, dt)
+    stab = jnp.sum(push, 0).reshape(zero.shape)
+    total = (alpha @ normal + simultaneous.grip(alpha, normal, push, e) @ slip_f).reshape(zero.shape) + stab
     errors = errors | flag(fastest_particle(fphys, fmodel, fstate, v_pred) * dt > 0.5 * fmodel.contact.diameter,
                            ErrorBit.CONTACT_TUNNELLING)
     state = ContactState(force=zero, stabilising=zero, work=jnp.zeros((), dtype),
@@ -249,7 +266,9 @@ def fastest_particle(fphys, fmodel, fstate, v_pred):
 def wall_forces(fphys, fmodel, fstate, v_pred, compliance, *, dt):
     """Contact forces of the walls on the frame for the step from t to t + Δt (eqs. (15), (17),
     (18), (20)) from the predicted nodal velocities ``v_pred``, as nodal forces and moments (N, N·m):
-    (total, stabilising part, active pairs, smallest gap (m)). m_ab of (15) is each element's
+    each element's set on each wall apart, (W, el, 2 ends, ndof), for the normal impulse of (15), for
+    friction (both scaled by :mod:`.simultaneous`) and for the stabilising force, then the active
+    pairs and the smallest gap (m). m_ab of (15) is each element's
     effective mass for its set of particles touching a wall (the wall's is infinite), normal and
     tangential apart (:mod:`.effective_mass`)."""
     dim = fphys.dim
@@ -294,29 +313,43 @@ def wall_forces(fphys, fmodel, fstate, v_pred, compliance, *, dt):
     mass_n = element_mass(lambda k: jnp.broadcast_to(nrm, touched[k][0].shape + (dim,)),
                           lambda k: jnp.maximum(-touched[k][1], 0.0))
     mass_t = element_mass(lambda k: slips[k][1], lambda k: slips[k][0])
-    f_total = f_stab = jnp.zeros((fphys.n_nodes, fphys.ndof), dtype)
+    f_normal = f_slip = f_stab = jnp.zeros((nrm.shape[0],) + fstate.conn.shape + (fphys.ndof,), dtype)
     for (xg, _, axis_g, wg), (gap, u, active), (speed, t_dir) in zip(groups, touched, slips):
-        f_n, stab = normal_force(u, gap, active, mass_n, e, k_s, dt)
+        f_n, stab = normal_force(u, gap, active, mass_n, e, k_s, dt, push_out_limit(cm.diameter))
         f_t = friction_force(speed, t_dir, f_n, active, mass_t, e, mu, dt)
-        force = jnp.einsum("espw,wd,ew->espd", f_n, nrm, share) + jnp.einsum("espwd,ew->espd", f_t, share)
         arm = xg - axis_g[:, :, None, :]
-        f_total = f_total.at[fstate.conn].add(to_nodes(dim, force, arm, wg))
-        f_stab = f_stab.at[fstate.conn].add(to_nodes(dim, jnp.einsum("espw,wd,ew->espd", stab, nrm, share), arm, wg))
+        per_wall = lambda f: jax.vmap(lambda f_w: to_nodes(dim, f_w, arm, wg))(f)  # noqa: E731  (W, el, 2, ndof)
+        f_normal = f_normal + per_wall(jnp.einsum("espw,wd,ew->wespd", f_n - stab, nrm, share))
+        f_slip = f_slip + per_wall(jnp.einsum("espwd,ew->wespd", f_t, share))
+        f_stab = f_stab + per_wall(jnp.einsum("espw,wd,ew->wespd", stab, nrm, share))
     min_gap = jnp.minimum(jnp.min(jnp.where(real[..., None], touched[0][0], jnp.inf)),
                           jnp.min(jnp.where(real_c[..., None], touched[1][0], jnp.inf)))
     n_active = sum(jnp.sum(a) for _, _, a in touched).astype(jnp.int32)
-    return f_total, f_stab, n_active, min_gap
+    return f_normal, f_slip, f_stab, n_active, min_gap
 
 
-def normal_force(u, gap, active, mass, e, k_s, dt):
+STANDARD_GRAVITY = 9.80665  # m/s², sizes the largest push-out speed (:func:`push_out_limit`)
+
+
+def push_out_limit(diameter):
+    """The largest push-out speed of the stabilising force (m/s): √(2 g₀ · 0.1 d_c), the speed of a
+    free fall through the tolerated penetration (10 % of the particle diameter ``diameter``, m;
+    0.198 m/s at d_c = 0.02 m). Independent of Δt: the push-out speed −g/(kΔt) alone grows as 1/Δt,
+    and with it the kinetic energy the force gives a penetrated pair, ½ m_ab v², each time."""
+    return jnp.sqrt(0.2 * STANDARD_GRAVITY * diameter)
+
+
+def normal_force(u, gap, active, mass, e, k_s, dt, v_push):
     """Normal force of active pairs (N, along n, on particle a): the impulse of (15) that turns the
     predicted normal velocity u < 0 into −e u, plus the stabilising force f^s that raises the
     post-impact normal velocity of a penetrated pair (gap < 0) to the push-out speed
-    −gap/(k_s Δt). Returns (total, stabilising part)."""
+    min(−gap/(k_s Δt), ``v_push``) (:func:`push_out_limit`; 0 turns it off). Returns (total,
+    stabilising part)."""
     impulse = jnp.where(active & (u < 0.0), -(1.0 + e) * mass * u / dt, 0.0)
     u_after = jnp.where(u < 0.0, -e * u, u)
     pen = jnp.maximum(-gap, 0.0)
-    stab = jnp.where(active & (pen > 0.0), mass * jnp.maximum(pen / (k_s * dt) - u_after, 0.0) / dt, 0.0)
+    target = jnp.minimum(pen / (k_s * dt), v_push)
+    stab = jnp.where(active & (pen > 0.0), mass * jnp.maximum(target - u_after, 0.0) / dt, 0.0)
     return impulse + stab, stab
 
 

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .contact import (_cross, _safe_norm, element_caps, element_particles, free_ends, friction_force, normal_force,
-                      slip)
+                       push_out_limit, slip)
 
 CHUNK = 8  # candidate slots evaluated together (vmap) inside one step of the loop over slots
 
@@ -96,8 +96,8 @@ def _in_joint(wa, wb, x2, joined2, half_depth, d_c):
 def _pair(dim, n_r, x2, rot2, v2, frame2, ring2, ring_n2, ring_ok2, cap2, cap_ok2, mass2, joined2, half_depth, e, mu,
           k_s, d_c, dt):
     """Nodal contact forces on the two elements of one pair, each particle pair at its full
-    impulse (before the division of (20)): (2 elements, 2 ends, ndof) for the total and for the
-    stabilising part, the number of active particle pairs and the smallest gap between facing
+    impulse (before the division of (20)): (2 elements, 2 ends, ndof) for the normal impulse, friction
+    and the stabilising part, the number of active particle pairs and the smallest gap between facing
     particles (m, inf when none face each other). m_ab is the reduced mass of the two elements'
     masses ``mass2`` (not their effective masses at the contact points as for walls: see the module
     docstring).
@@ -131,15 +131,21 @@ def _pair(dim, n_r, x2, rot2, v2, frame2, ring2, ring_n2, ring_ok2, cap2, cap_ok
 
     mass = mass2[0] * mass2[1] / (mass2[0] + mass2[1])
     speed, t_dir = slip(v_rel - u[..., None] * normal)
-    f_n, stab = normal_force(u, gap, active, mass, e, k_s, dt)
+    # the pieces of a separated joint overlap by the geometry of line elements meeting at the node
+    # (a column's top face lies half a depth inside the beam), which they carry out of the joint
+    # as they shift: no push-out between them, only the impulse against their approach
+    push = jnp.where(jnp.any(joined2 > 0), 0.0, push_out_limit(d_c))
+    f_n, stab = normal_force(u, gap, active, mass, e, k_s, dt, push)
     f_t = friction_force(speed, t_dir, f_n, active, mass, e, mu, dt)
-    return (nodal(f_n[..., None] * normal + f_t), nodal(stab[..., None] * normal), jnp.sum(active).astype(jnp.int32),
-            jnp.min(jnp.where(facing, gap, jnp.inf)))
+    return (nodal((f_n - stab)[..., None] * normal), nodal(f_t), nodal(stab[..., None] * normal),
+            jnp.sum(active).astype(jnp.int32), jnp.min(jnp.where(facing, gap, jnp.inf)))
 
 
 def member_forces(fphys, fmodel, fstate, v_pred, reach, pairs, valid, *, dt):
-    """Member–member contact forces (nodes, ndof) for the step, total and stabilising part, the
-    number of active particle pairs and the smallest surface gap between members (m), over the
+    """Member–member contact forces for the step: each candidate pair's normal impulse and friction
+    and the stabilising force on its two elements' ends, (c, 2 elements, 2 ends, ndof) (the first two
+    scaled by :mod:`.simultaneous`), the number of active particle pairs and the
+    smallest surface gap between members (m), over the
     candidate ``pairs`` (c, 2) with ``valid`` (c,); ``reach`` (el,): how far each element's
     particles reach from its axis (m), which sizes a separated joint's zone (:func:`_pair`)."""
     m, cm = fmodel, fmodel.contact
@@ -164,11 +170,12 @@ def member_forces(fphys, fmodel, fstate, v_pred, reach, pairs, valid, *, dt):
         # pairs (the capacity is sized for the worst step); under vmap the cond becomes a select
         return jax.lax.cond(jnp.any(ok), lambda a: pair(*a),
                             lambda a: (jnp.zeros(shape, a[0].dtype), jnp.zeros(shape, a[0].dtype),
-                                       jnp.zeros(chunk, jnp.int32), jnp.full(chunk, jnp.inf, a[0].dtype)), a)
+                                       jnp.zeros(shape, a[0].dtype), jnp.zeros(chunk, jnp.int32),
+                                       jnp.full(chunk, jnp.inf, a[0].dtype)), a)
 
     split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
-    total, stab, count, gap = jax.lax.map(one, (split(valid), jax.tree.map(split, args)))
-    total, stab, count, gap = (a.reshape((-1,) + a.shape[2:]) for a in (total, stab, count, gap))
+    normal, slip_f, stab, count, gap = jax.lax.map(one, (split(valid), jax.tree.map(split, args)))
+    normal, slip_f, stab, count, gap = (a.reshape((-1,) + a.shape[2:]) for a in (normal, slip_f, stab, count, gap))
     count = jnp.where(valid, count, 0)
     # (20) divides by the number of contact points. An element touching several others (a beam
     # across two elements of another member) would take a full impulse from each pair, so each pair
@@ -176,8 +183,5 @@ def member_forces(fphys, fmodel, fstate, v_pred, reach, pairs, valid, *, dt):
     # both sides keeps f_ab = −f_ba, and no element receives more than one full impulse per step
     per_element = jnp.zeros(fphys.n_elements, count.dtype).at[pairs[:, 0]].add(count).at[pairs[:, 1]].add(count)
     scale = 1.0 / jnp.maximum(jnp.maximum(per_element[pairs[:, 0]], per_element[pairs[:, 1]]), 1)
-    keep = (valid[:, None, None, None], scale.astype(fstate.x.dtype)[:, None, None, None])
-    zero = jnp.zeros((fphys.n_nodes, fphys.ndof), fstate.x.dtype)
-    return (zero.at[conn].add(jnp.where(keep[0], total * keep[1], 0.0)),
-            zero.at[conn].add(jnp.where(keep[0], stab * keep[1], 0.0)), jnp.sum(count).astype(jnp.int32),
-            jnp.min(jnp.where(valid, gap, jnp.inf)))
+    keep = lambda f: jnp.where(valid[:, None, None, None], f * scale.astype(f.dtype)[:, None, None, None], 0.0)  # noqa: E731
+    return keep(normal), keep(slip_f), keep(stab), jnp.sum(count).astype(jnp.int32), jnp.min(jnp.where(valid, gap, jnp.inf))

@@ -112,7 +112,7 @@ def frame_step(fphys, fmodel, fstate, *, t, dt, gravity, external=None):
         k0 = internal_forces(fphys, fmodel, fstate, d_m, jnp.zeros((nn, ndof), mass.dtype))[1]
     if fphys.contact:  # explicit: the forces are held over the step as external loads
         compliance = effective_mass.element_compliance(fphys, fmodel, fstate, k0, dt)
-        contact_f, stabilising_f, contact_s, contact_bits = contact.forces(fphys, fmodel, fstate, compliance, dt=dt)
+        contact_f, stabilising_f, contact_s, contact_bits = contact.forces(fphys, fmodel, fstate, compliance, k0, dt=dt)
         external = contact_f if external is None else external + contact_f
     dead, pattern = applied_loads(fphys, fmodel, mass, t=t_new, gravity=gravity, external=external)
     free = ~fmodel.fixed.reshape(-1)

@@ -163,18 +163,24 @@ def test_run_says_how_many_spares_are_needed():
 
 def test_two_story_frame_breaks_2d():
     """``two_story_frame(fracture=True)`` in 2D (the paper's timber building, breaks at yield,
-    lateral 2 M_p for 0.1 s, floor and member contact, Δt = 5e-4 s), over the load's 0.1 s and
-    10 ms after it: both column bases and the first floor's joints break (six element ends), with
-    no error bit (no NaN, no tunnelling), the pieces finite and below the roof. Not asserted,
-    because not met (docs/frame.md, benchmarks/two_story_collapse.py): penetration within 10 % of
-    d_c (measured 3.9 mm, 20 %, already in these 0.11 s), the same ends at Δt/2 (there end 1/b does
-    not break) and the energy bound of the fall after."""
+    lateral 2 M_p for 0.1 s, floor and member contact, Δt = 5e-4 s), over its first 0.3 s: both
+    column bases and the first floor's joints break while the load acts (five element ends, the
+    same at Δt/2: benchmarks/two_story_collapse.py), with no error bit (no NaN, no tunnelling), the
+    pieces finite and below the roof, and the energy never above its start plus the work of the
+    loads (gravity, the lateral load, the release forces; the contact's work, the stabilising
+    push-out's included, is not counted as a load; measured ≤ 0 at every step, over the full 1.8 s
+    of the benchmark too)."""
     scene = sf.two_story_frame(fracture=True)
     ph, mo, st = build_frame(scene.frame, dim=2, dtype="float64", dt=scene.dt, gravity=scene.gravity)
-    _, hist, err = run_frame(ph, mo, st, int(round(0.11 / scene.dt)), dt=scene.dt, gravity=scene.gravity)
+    _, hist, err = run_frame(ph, mo, st, int(round(0.3 / scene.dt)), dt=scene.dt, gravity=scene.gravity)
     assert int(err) == 0
     broken = np.asarray(hist.broken[-1])
     ends = {(int(e), int(k)) for e, k in zip(*np.nonzero(broken))}
-    assert ends == {(0, 0), (1, 1), (8, 0), (9, 1), (10, 0), (11, 1)}
+    assert ends == {(0, 0), (8, 0), (9, 1), (10, 0), (11, 1)}
+    assert np.all(np.asarray(hist.fracture_time[-1])[broken] < 0.1)
     x = np.asarray(hist.x)
     assert np.all(np.isfinite(x)) and x[..., 1].max() < 4.0 + 0.2
+    work, contact = np.asarray(hist.external_work), np.asarray(hist.contact.work)
+    excess = (np.asarray(hist.kinetic) + np.asarray(hist.elastic) + np.asarray(hist.plastic_dissipation)
+              - np.asarray(hist.event_energy) - (work - contact))
+    assert excess.max() <= 1e-9 * np.abs(work - contact).max()
