@@ -115,7 +115,8 @@ def test_column_base_breaks_in_still_water():
     ratio ρ_f H/(ρ_s d) is 10, and the single CSS pass is unstable for it (measured: the
     column's kinetic energy alternates 3 ↔ 67 J/m from step to step and E − E(0) reaches
     +36.8 J/m, 94 % of P_f(0), by 0.04 s; two passes end in NaN). With three passes the peak is
-    +0.31 J/m (0.78 %), at the fourth step. That rest is not the coupling's: the same outline as
+    +0.31 J/m (0.78 %), at the fourth step (+0.36 J/m, 0.92 %, if the release forces' work,
+    −0.06 J/m and not booked by the ledger, were). That rest is not the coupling's: the same outline as
     fixed walls, with no frame, makes a jet at the column's foot (+1.1 J/m within six steps):
     the floor piece behind the column runs on past its concave end at the column's back face,
     under the column to the water side, and mirrors a second floor for the particles near the
