@@ -43,18 +43,20 @@ def buchner_run():
 def test_buchner_plateau(buchner_run):
     """Buchner 2002's sensor at 0.2 H (jaxfsi/data, digitised), read as the wall's reaction on a
     2dx patch: the mean over T 4–6 (the quasi-static run-up, which spacing resolves) within 10 %
-    of the experiment's. Measured −1.2 % (0.570 against 0.577 ρgH; +3.7 % at H/40); the kernel
-    fit of the particles' pressure reads 0.457 (−20.8 %; −14.6 % at H/40): over the plateau a fifth
-    to a third of the wall's load near the sensor is carried by the mirrored pairs' approach head
-    and the guard, which the particles' pressure does not contain."""
+    of the experiment's. Measured −1.2 % (0.570 against 0.577 ρgH; +3.7 % at H/40, +0.8 % at
+    H/80); the kernel fit of the particles' pressure reads 0.457 (−20.8 %; −14.6 %, −11.1 %):
+    over the plateau a fifth to a third of the wall's load near the sensor is carried by the
+    mirrored pairs' approach head and the guard, which the particles' pressure does not
+    contain."""
     got, exp = buchner_run
     assert abs(got["plateau_4_6"] / exp["plateau_4_6"] - 1) < 0.10
 
 
 @pytest.mark.xfail(strict=True, reason=(
     "measured at H/20: first rise through 0.2 ρgH at T = 2.640, +5.3 % (late) against the "
-    "experiment's 2.508; +5.3 % at H/40 (benchmarks/impact_pressure.py): the foot's patch rises at "
-    "T = 2.42 (before the experiment's 0.2 H sensor) and the run-up takes 0.22 more to reach 0.2 H"))
+    "experiment's 2.508; +5.3 % at H/40, +6.4 % at H/80 (benchmarks/impact_pressure.py): the "
+    "foot's patch rises at T = 2.42 (H/40, before the experiment's 0.2 H sensor) and the run-up "
+    "takes 0.22 more to reach 0.2 H"))
 def test_buchner_arrival(buchner_run):
     """The first rise through 0.2 ρgH within 5 % of the experiment's time (the surge's travel,
     which the instant release shortens against the experiment's gate)."""
@@ -64,7 +66,7 @@ def test_buchner_arrival(buchner_run):
 
 @pytest.mark.xfail(strict=True, reason=(
     "measured at H/20: 1.580 against 0.879 ρgH, +80 % (the kernel fit: 1.330, +51 %); at H/40 "
-    "(benchmarks/impact_pressure.py) 0.895, +1.8 %, within the bound"))
+    "(benchmarks/impact_pressure.py) 0.895, +1.8 %, and at H/80 −13 %, within the bound"))
 def test_buchner_peak(buchner_run):
     """The largest 5 ms running mean within 30 % of the experiment's (the impact itself, which the
     experiment's sensor and the particles both smear)."""
