@@ -164,8 +164,9 @@ def test_run_says_how_many_spares_are_needed():
 def test_two_story_frame_breaks_2d():
     """``two_story_frame(fracture=True)`` in 2D (the paper's timber building, breaks at yield,
     lateral 2 M_p for 0.1 s, floor and member contact, Δt = 5e-4 s), over its first 0.3 s: both
-    column bases and the first floor's joints break while the load acts (five element ends, the
-    same at Δt/2: benchmarks/two_story_collapse.py), with no error bit (no NaN, no tunnelling), the
+    column bases and the first floor's joints break while the load acts (five element ends; at Δt/2
+    end 1/b, at its threshold, breaks too: benchmarks/two_story_collapse.py), with no error bit (no
+    NaN, no tunnelling), the
     pieces finite and below the roof, and the energy never above its start plus the work of the
     loads (gravity, the lateral load, the release forces; the contact's work, the stabilising
     push-out's included, is not counted as a load; measured ≤ 0 at every step, over the full 1.8 s
