@@ -95,10 +95,13 @@ def _with_more_contact_pairs(physics):
     return eqx.tree_at(lambda p: p.frame, physics, dataclasses.replace(frame, contact_pairs=grown))
 
 
-def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_active=None):
+def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_active=None,
+               notify=None):
     """One chunk; on a recoverable overflow re-allocate from the chunk's start and re-run.
     Returns the new state, the run time, the re-allocations and the physics (more candidate slots
-    near-wall rows or PPE slots after their overflow)."""
+    near-wall rows or PPE slots after their overflow). ``notify(message)`` is told of each
+    re-allocation before the recompile it causes (which can take minutes for a large coupled
+    scene, so a progress bar that stops moving says why)."""
     reallocations = 0
     while True:
         key = (state.nbrs.idx.shape if state.nbrs is not None else None,
@@ -127,6 +130,9 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
                 f"step {int(state.step)}: {describe(fresh)}"
             )
         reallocations += 1
+        if notify is not None:
+            notify(f"step {int(state.step)}: {describe(fresh)}; growing the lists and recompiling "
+                   f"(re-allocation {reallocations} of at most {max_reallocations})")
         if fresh & ErrorBit.CANDIDATE_OVERFLOW:
             physics = _with_more_candidates(physics)
         if fresh & ErrorBit.WALL_ROWS_OVERFLOW:
@@ -260,7 +266,8 @@ def run(scene: Scene, *, t_end: float | None = None, save_dt: float | None = Non
             for chunk in range(first_chunk, n_chunks):
                 active = min(steps_per_chunk, n_total - chunk * steps_per_chunk)
                 state, elapsed, realloc, physics = _run_chunk(physics, model, state, steps_per_chunk,
-                                                              compiled, max_reallocations, active)
+                                                              compiled, max_reallocations, active,
+                                                              bar.write if progress else None)
                 timings.append(elapsed)
                 reallocations += realloc
                 row = dict((k, float(v)) for k, v in _probe(scene.probes, physics, model, state).items())
