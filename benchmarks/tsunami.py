@@ -59,10 +59,12 @@ def main():
     ap.add_argument("--t-end", type=float, default=2.0)
     ap.add_argument("--save-dt", type=float, default=0.05)
     ap.add_argument("--dtype", default="float64")
+    ap.add_argument("--iterations", type=int, default=3, help="fluid passes per step")
     ap.add_argument("--out", default="benchmarks/results")
     args = ap.parse_args()
 
-    scene = tsunami_frames(case=args.case, dim=args.dim, dx=args.dx, t_end=args.t_end, dtype=args.dtype)
+    scene = tsunami_frames(case=args.case, dim=args.dim, dx=args.dx, t_end=args.t_end, dtype=args.dtype,
+                           iterations=args.iterations)
     stem = f"tsunami_case{args.case}_{args.dim}d_dx{args.dx:g}"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -72,7 +74,8 @@ def main():
     series = result.series
     physics, _, _ = jf.build(scene)
     report = dict(
-        case=args.case, dim=args.dim, dx=args.dx, dtype=args.dtype, t_end=float(result.state.t),
+        case=args.case, dim=args.dim, dx=args.dx, dtype=args.dtype, iterations=args.iterations,
+        t_end=float(result.state.t),
         particles=int(physics.fluid.n_particles), steps=int(result.summary.get("steps", 0)),
         wall_s=wall, wall_s_per_simulated_s=wall / max(float(result.state.t), 1e-12),
         errors=result.summary.get("errors"),

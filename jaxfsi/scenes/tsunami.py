@@ -150,14 +150,17 @@ def channel_length(buildings) -> float:
 def tsunami_frames(*, case: int = 2, dim: int = 2, dx: float = 0.05,
                    buildings: tuple[Building, ...] | None = None, length: float | None = None,
                    h_over_dx: float | None = None, dt: float | None = None,
-                   debris_speed: float = 6.0, iterations: int = 1, t_end: float = 5.0,
+                   debris_speed: float = 6.0, iterations: int = 3, t_end: float = 5.0,
                    dtype: str = "float64"):
     """The paper's tsunami scene (module docstring): ``case`` 1 (B alone) or 2 (A and B), or any
     ``buildings`` (:class:`Building`, upstream faces at their ``x``). ``dx`` scales the fluid (the
     paper's 0.05 m); ``h_over_dx`` the kernel support (the project's default, 2.4 in 2D and 2.6 in
     3D; the paper's 2.4 as an option). ``dt`` defaults to the smaller of the fluid's CFL limit
     and half the contact-particle diameter over ``debris_speed`` (m/s). ``length`` defaults to
-    :func:`channel_length`. ``iterations``: fluid passes per step (``CouplingSpec``).
+    :func:`channel_length`. ``iterations``: fluid passes per step (``CouplingSpec``); three by
+    default, since a member freed by fracture is light against the water it holds (added-mass
+    ratio ρ_f h / (ρ_s d) ≈ 8 for a 0.24 m cedar column in a 1 m bore), and one CSS pass is
+    unstable for such a member (``docs/coupling.md``).
 
     Probes: per building ``base_shear_<name>`` (N), ``interface_fz_<name>`` (its vertical
     load, N), ``drift_1_<name>`` and ``drift_2_<name>`` (the stories' drift, m), ``bore_<name>``
