@@ -223,9 +223,11 @@ def forces(fphys, fmodel, fstate, compliance, k_e, *, dt):
     n = fphys.n_nodes * fphys.ndof
     dense = lambda f, nodes: jax.vmap(lambda f, nodes: zero.at[nodes].add(f).reshape(-1))(f, nodes)  # noqa: E731
     normal, slip_f, push = (jnp.concatenate([dense(s[k], s[3]) for s in sets]) for k in range(3))  # (sets, n)
-    a_inv = simultaneous.step_inverse(fphys, fmodel, fstate.conn, k_e, dt)
     e = fmodel.contact.restitution
-    alpha = simultaneous.scales(normal, v_pred.reshape(-1), a_inv, e, dt)
+    # a step without any impulse skips the frame's operator and the solve (under vmap: a select)
+    alpha = jax.lax.cond(jnp.any(normal != 0.0), lambda: simultaneous.scales(
+        normal, v_pred.reshape(-1), simultaneous.step_inverse(fphys, fmodel, fstate.conn, k_e, dt), e, dt),
+        lambda: jnp.zeros(normal.shape[0], dtype))
     stab = jnp.sum(push, 0).reshape(zero.shape)
     total = (alpha @ normal + simultaneous.grip(alpha, normal, push, e) @ slip_f).reshape(zero.shape) + stab
     errors = errors | flag(fastest_particle(fphys, fmodel, fstate, v_pred) * dt > 0.5 * fmodel.contact.diameter,
