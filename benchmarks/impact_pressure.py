@@ -136,13 +136,15 @@ def plot(cases, T_exp, p_exp):
     for ax, h in zip(axes, SENSORS):
         if h == 0.2:
             ax.plot(T_exp, p_exp, "k.", ms=3, label="Buchner 2002")
-        for name, case in cases.items():
-            ax.plot(case["T"], case[f"p_{h:g}"], lw=0.8, label=f"jaxfsi {name}, kernel fit")
+        for k, (name, case) in enumerate(cases.items()):
+            ax.plot(case["T"], case[f"p_{h:g}"], f"C{k}", lw=0.6, alpha=0.6,
+                    label=f"jaxfsi {name}, kernel fit")
             if h in REACTIONS:
-                ax.plot(case["T"], case[f"r_{h:g}"], lw=0.8, label=f"jaxfsi {name}, 2dx reaction")
+                ax.plot(case["T"], case[f"r_{h:g}"], f"C{k}--", lw=0.8,
+                        label=f"jaxfsi {name}, 2dx reaction")
         ax.set_ylabel(f"p/ρgH at {h:g} H")
         ax.set_ylim(-0.2, 2.0)
-    axes[0].legend(fontsize=7)
+    axes[SENSORS.index(0.2)].legend(fontsize=6, ncol=2)
     axes[-1].set_xlabel("T = t·sqrt(g/H)")
     fig.tight_layout()
     fig.savefig(RESULTS / "impact_pressure.png", dpi=120)
