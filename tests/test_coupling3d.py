@@ -2,6 +2,8 @@
 the nodes by eq. (24) with the nodes' rotations, and the fluid's reaction to the nodes with the
 full moment (eqs. (25)–(27))."""
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -16,7 +18,7 @@ from jaxfsi.coupling.types import CouplingModel
 from jaxfsi.frame import spec as fs
 from jaxfsi.frame.build import _mesh
 from jaxfsi.frame.rotations import exp_so3
-from jaxfsi.scene import FluidBlock, FluidSpec, Numerics, Scene, WallSpec
+from jaxfsi.scene import FluidBlock, FluidSpec, Mesh, Numerics, Scene, WallSpec
 from jaxfsi.sph.isph import WallLoads
 from jaxfsi.step import step
 from jaxfsi.walls import ierp3d
@@ -82,10 +84,142 @@ def test_unsupported_member_geometry_is_refused():
     frame = _frame(((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), ((0, 1),), general)
     with pytest.raises(ValueError, match="GeneralSection"):
         _surfaces(frame)
-    ell = _frame(((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (1.0, 0.0, 1.0)), ((0, 1), (1, 2)),
-                 fs.Rectangle(b=0.1, d=0.1))
-    with pytest.raises(ValueError, match="joint"):
-        _surfaces(ell)
+    ell = ((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (1.0, 0.0, 1.0))
+    with pytest.raises(ValueError, match=r"members \[0, 1\] meet at node 1 .* of a Circle section"):
+        _surfaces(_frame(ell, ((0, 1), (1, 2)), fs.Circle(diameter=0.1)))
+    with pytest.raises(ValueError, match=r"members \[0, 1\] meet at node 1 .* other than 90°"):
+        _surfaces(_frame(ell[:2] + ((1.0, 0.0, 2.0),), ((0, 1), (1, 2)), fs.Rectangle(b=0.1, d=0.1)))
+    mixed = dataclasses.replace(_frame(ell, ((0, 1), (1, 2)), fs.Rectangle(b=0.1, d=0.1)),
+                                sections=(fs.Rectangle(b=0.1, d=0.1), fs.Rectangle(b=0.2, d=0.2)),
+                                members=(fs.Member(0, 1), fs.Member(1, 2, section=1)))
+    with pytest.raises(ValueError, match="different sections"):
+        _surfaces(mixed)
+    turned = dataclasses.replace(mixed, sections=mixed.sections[:1],
+                                 members=(fs.Member(0, 1), fs.Member(1, 2, orientation=(0.0, 1.0, 1.0))))
+    with pytest.raises(ValueError, match="turned off the joint's axes"):
+        _surfaces(turned)
+    flat = _frame(ell, ((0, 1), (1, 2)), fs.Rectangle(b=0.1, d=0.2))  # d along x at the column
+    with pytest.raises(ValueError, match="do not fit one block"):
+        _surfaces(flat)
+
+
+def _manifold(mesh, open_rim=None):
+    """Whether every edge but the rim's is in exactly two faces, run once each way (closed,
+    consistently oriented), and the faces round every vertex make one fan (2-manifold)."""
+    directed = {}
+    for f in mesh.faces:
+        for k in range(len(f)):
+            e = (f[k], f[(k + 1) % len(f)])
+            directed[e] = directed.get(e, 0) + 1
+    v = np.asarray(mesh.vertices)
+    rim = (lambda e: False) if open_rim is None else (lambda e: open_rim(v[e[0]]) and open_rim(v[e[1]]))
+    if any(c != 1 or (directed.get(e[::-1], 0) != 1 and not rim(e)) for e, c in directed.items()):
+        return False
+    fans = {}
+    for f in mesh.faces:  # at vertex f[k]: the face turns from edge to f[k+1] to edge from f[k-1]
+        for k in range(len(f)):
+            fans.setdefault(f[k], {})[f[(k + 1) % len(f)]] = f[k - 1]
+    for links in fans.values():
+        start = next(iter(links))
+        seen, at = 1, links[start]
+        while at != start and at in links:
+            at, seen = links[at], seen + 1
+        if seen != len(links) and not (open_rim is not None and at not in links):
+            return False
+    return True
+
+
+def _union_checks(surf, volume, open_rim=None, fluid_volume=None):
+    """The union surface's invariants: 2-manifold, closed and oriented (but for a tank's rim);
+    every face's centroid a hair outside it along its normal lies outside every member's prism
+    and joint block (no face inside another member) and a hair inside lies in one (faces face
+    the fluid); enclosed volume = the union's (analytic) to 1e-12 relative."""
+    face = 0
+    for mesh in surf.meshes:
+        assert _manifold(mesh, open_rim)
+        v = np.asarray(mesh.vertices)
+        for corners in mesh.faces:
+            c = v[list(corners)]
+            n = sum(np.cross(c[k], c[(k + 1) % len(c)]) for k in range(len(c)))
+            n = n / np.linalg.norm(n)
+            out, into = inside_solids(surf.solids, np.array([c.mean(0) + 1e-7 * n, c.mean(0) - 1e-7 * n]))
+            assert not out and (into or surf.segment_element[face] < 0), c
+            face += 1
+    total = sum(_volume(m) for m in surf.meshes)
+    expected = volume if fluid_volume is None else -(fluid_volume - volume)
+    assert abs(total - expected) <= 1e-12 * abs(expected), (total, expected)
+
+
+W, HALF = 0.24, 0.12  # the paper's square section (m)
+
+
+def _ell_and_tee():
+    """An L (a column and a beam at its top) and a T (a column and a beam through its top)."""
+    sec = fs.Rectangle(b=W, d=W)
+    ell = _frame(((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (1.0, 0.0, 1.0)), ((0, 1), (1, 2)), sec)
+    tee = _frame(((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (-1.0, 0.0, 1.0), (1.0, 0.0, 1.0)),
+                 ((0, 1), (2, 1), (1, 3)), sec)
+    return ell, tee
+
+
+def test_l_and_t_joints_are_the_union_of_their_members():
+    """L- and T-joints of 0.24 m squares: one closed, 2-manifold, outward mesh of the members'
+    prisms, each ending on the joint's block, no face inside another member, enclosed volume
+    that of the union (the prisms to the block faces plus the block) to 1e-12; the block's faces
+    load the first member's element at the joint; the vertices follow a rigid rotation and
+    translation of the frame exactly."""
+    ell, tee = _ell_and_tee()
+    for frame, arms in ((ell, 2), (tee, 3)):
+        surf, nodes, conn = _surfaces(frame)
+        assert len(surf.meshes) == 1
+        _union_checks(surf, arms * W * W * (1.0 - HALF) + W**3)
+        v = np.asarray(surf.meshes[0].vertices)
+        on_block = [np.all(np.abs(v[list(f)] - nodes[1]).max(1) <= HALF + 1e-12)
+                    for f in surf.meshes[0].faces]
+        assert sum(on_block) == 6 - arms  # the block's free faces
+        block_elements = surf.segment_element[np.asarray(on_block)]
+        assert set(block_elements) == {1}  # member 0's element at node 1
+
+        physics, walls = mesh_walls(MeshTopology(WallSpec(polygons=surf.meshes), 0.01, 0.05),
+                                    candidate_capacity=8, slip=False, dtype=jnp.float64)
+        coupling = state_at_rest(surf, len(nodes), 6, jnp.float64)
+        rot = np.asarray(exp_so3(jnp.array([0.4, -0.7, 1.1])))
+        shift = np.array([0.3, -1.2, 2.0])
+        n = len(nodes)
+        moved = _Frame(x=jnp.asarray(nodes @ rot.T + shift), rot=jnp.broadcast_to(rot, (n, 3, 3)),
+                       v=jnp.zeros((n, 6)), a=jnp.zeros((n, 6)), conn=jnp.asarray(conn))
+        placed = place_walls(coupling, moved, walls).vertices
+        np.testing.assert_allclose(placed, v @ rot.T + shift, rtol=0, atol=1e-12)
+
+
+def test_the_papers_3d_building_is_one_union_surface_standing_on_the_floor():
+    """The paper's two-story building in 3D (1 × 1 span, 0.24 m squares; roof corners join a
+    column and two beams, floor-2 corners two columns and two beams): free-standing, one closed
+    2-manifold outward mesh of the union's volume; on the floor of a closed tank, spliced into
+    the tank's mesh (four feet on one floor face), the fluid's volume is the tank's less the
+    building's, every edge between two faces, no face inside a member."""
+    from jaxfsi.scenes.tsunami import SPAN, STORY, Building, _building_3d
+
+    nodes, members, supports = _building_3d(Building("B", 0.3, 1.5), 0)
+    sec = fs.Rectangle(b=W, d=W)
+    frame = _frame(tuple(nodes), tuple((m.a, m.b) for m in members), sec, supports=tuple(supports))
+    beams = 8 * (SPAN - W)
+    columns = 4 * (STORY - HALF) + 4 * (STORY - W)
+    union = W * W * (beams + columns) + 8 * W**3
+    free = dataclasses.replace(frame, supports=())
+    surf, _, _ = _surfaces(free)
+    assert len(surf.meshes) == 1
+    _union_checks(surf, union)
+
+    tank = open_box((0.0, 0.0, 0.0), (3.0, 3.0, 5.0))
+    lid = Mesh(vertices=tank.vertices, faces=tank.faces + ((4, 7, 6, 5),))
+    surf, _, _ = _surfaces(frame, (lid,))
+    assert len(surf.meshes) == 1
+    _union_checks(surf, union, fluid_volume=3.0 * 3.0 * 5.0)
+    v = np.asarray(surf.meshes[0].vertices)
+    feet = np.flatnonzero(np.abs(v[:, 2]) < 1e-12)
+    # the floor cut along its sides' and the feet's lines: a 6 × 6 grid of fixed vertices
+    assert len(feet) == 36 and np.all(surf.vertex_node[feet] < 0)
 
 
 class _Frame(eqx.Module):
