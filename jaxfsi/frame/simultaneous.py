@@ -18,6 +18,8 @@ set's force keeps its shape and is scaled by α_k ≥ 0, the scales solved toget
   along α⁰ (1 at convergence). Then the energy change is ½ (e² − 1) c² α⁰ᵀWα⁰ ≤ 0 at any number of
   sweeps: the impulses together never add kinetic energy, and a single set rebounds its mode at
   exactly e (the explicit impulse when that was already exact: α = 1).
+* Then each scale moves up towards its set's own impulse (α_k = 1) where that is larger, as far as
+  the energy change stays ≤ 0 (:func:`toward_explicit`).
 * The stabilising push-out is not part of the solve (its work is booked apart). Friction of each
   set follows its normal force, impulse and push-out together (:func:`grip`).
 """
@@ -74,14 +76,15 @@ def scales(forces, v_pred, a_inv, e, dt) -> Float[Array, " k"]:
 
 
 def toward_explicit(alpha, b, w, forces) -> Float[Array, " k"]:
-    """The point α + t (1 − α), t ∈ [0, 1] as large as the energy allows, from the solved scales α
-    towards the sets' own impulses (α = 1): the largest t at which the energy change
-    ΔK = α·b + ½ αᵀWα stays ≤ 0 (a quadratic in t; ΔK ≤ 0 at t = 0). Impulses sized alone that
-    together add no energy are kept (t = 1: an elastic rod pushing on in a long impact is stopped
-    step by step more firmly than the one-step solve would); where they would, the solve's
-    share takes over as far as needed. Empty slots stay 0."""
+    """The point α + t max(1 − α, 0), t ∈ [0, 1] as large as the energy allows, from the solved
+    scales α up towards the sets' own impulses where those are larger (α = 1): the largest t at
+    which the energy change ΔK = α·b + ½ αᵀWα stays ≤ 0 (a quadratic in t; ΔK ≤ 0 at t = 0).
+    Impulses sized alone that are firmer than the solve's and together add no energy are kept
+    (t = 1: an elastic rod pushing on in a long impact is stopped step by step more firmly than
+    the one-step solve would); where they would, the solve's share takes over as far as needed;
+    a set sized too weakly alone takes the solve's. Empty slots stay 0."""
     used = jnp.any(forces != 0.0, axis=1)
-    d = jnp.where(used, 1.0 - alpha, 0.0)
+    d = jnp.where(used, jnp.maximum(1.0 - alpha, 0.0), 0.0)  # only up towards an impulse larger than solved
     grad = b + w @ alpha
     q0 = jnp.minimum(alpha @ b + 0.5 * alpha @ w @ alpha, 0.0)
     q1, q2 = grad @ d, 0.5 * d @ w @ d

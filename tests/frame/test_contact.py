@@ -333,3 +333,32 @@ def test_effective_mass_spans_rigid_and_nodal_limits():
         expected = 1 / m_e + (L / 2) ** 2 / (2 * (m_e / 2) * (L / 2) ** 2 + 2 * J) if rigid else 2 / m_e
         assert float(inverse_mass(c[0], inv_m[0], end)) == pytest.approx(expected, rel=1e-6)
         assert float(inverse_mass(c[0], inv_m[0], even)) == pytest.approx(1 / m_e, rel=1e-8)
+
+
+def test_simultaneous_scales_add_no_energy():
+    """The scales of :mod:`jaxfsi.frame.simultaneous` on random sets (random positive step operator,
+    forces and velocities, float64): the sets together never add kinetic energy in the metric of
+    the step operator, ΔK = α·b + ½ αᵀWα ≤ 0 (to round-off); a lone approaching set sized too weakly
+    rebounds its mode at exactly −e times its approach (1e-12); one that overshoots only by less
+    than the elastic rebound keeps its own impulse (α = 1)."""
+    from jaxfsi.frame import simultaneous
+
+    rng = np.random.default_rng(3)
+    n, k, e, dt = 12, 6, 0.15, 5e-4
+    root = rng.normal(size=(n, n))
+    a_inv = jax.numpy.asarray(np.linalg.inv(root @ root.T + n * np.eye(n)))
+    for trial in range(20):
+        forces = jax.numpy.asarray(rng.normal(size=(k, n)) * rng.uniform(0.0, 2e3, size=(k, 1)))
+        v = jax.numpy.asarray(rng.normal(size=n))
+        alpha = simultaneous.scales(forces, v, a_inv, e, dt)
+        b, w = forces @ v, dt * forces @ a_inv @ forces.T
+        change = float(alpha @ b + 0.5 * alpha @ w @ alpha)
+        assert np.all(np.asarray(alpha) >= 0.0) and change <= 1e-12 * float(jax.numpy.abs(b).sum())
+    one = forces[:1] * jax.numpy.sign(-(forces[:1] @ v))[:, None]  # approaching: b < 0
+    b1, w1 = float(one[0] @ v), float(dt * one[0] @ a_inv @ one[0])
+    one = one * (0.1 * -b1 / w1)  # a tenth of the impulse that stops it
+    b1, w1 = float(one[0] @ v), float(dt * one[0] @ a_inv @ one[0])
+    alpha = simultaneous.scales(one, v, a_inv, e, dt)
+    assert b1 + w1 * float(alpha[0]) == pytest.approx(-e * b1, rel=1e-12)
+    gentle = one * ((1.0 + 0.6) * -b1 / w1)  # sized for a rebound at 0.6 > e: adds no energy
+    assert float(simultaneous.scales(gentle, v, a_inv, e, dt)[0]) == pytest.approx(1.0, rel=1e-12)
