@@ -147,16 +147,32 @@ def channel_length(buildings) -> float:
     return max(b.x for b in buildings) + SPAN + SECTION + 4.0
 
 
+def _capacities(dim: int, fluid) -> dict:
+    """Static list sizes for the whole run, not the start's: the bore spreads every particle
+    along the bed and piles it against the buildings, whose breakable outlines put many features
+    near a joint. Sized from the start, a 2D run at dx = 0.1 m overflowed twice as it reached
+    building A (candidates, then wall links), and each overflow recompiles the coupled step
+    (minutes). In 2D every particle gets a near-wall row and 8 links; in 3D the start's sizes
+    (memory) with more candidate slots."""
+    if dim == 3:
+        return {"candidate_capacity": 24}
+    n = sum(round((b.hi[0] - b.lo[0]) / fluid.dx) * round((b.hi[1] - b.lo[1]) / fluid.dx)
+            for b in fluid.blocks)
+    return {"candidate_capacity": 24, "wall_rows": n, "wall_links": 8 * n}
+
+
 def tsunami_frames(*, case: int = 2, dim: int = 2, dx: float = 0.05,
                    buildings: tuple[Building, ...] | None = None, length: float | None = None,
                    h_over_dx: float | None = None, dt: float | None = None,
-                   debris_speed: float = 6.0, iterations: int = 3, t_end: float = 5.0,
+                   debris_speed: float = 10.0, iterations: int = 3, t_end: float = 5.0,
                    dtype: str = "float64"):
     """The paper's tsunami scene (module docstring): ``case`` 1 (B alone) or 2 (A and B), or any
     ``buildings`` (:class:`Building`, upstream faces at their ``x``). ``dx`` scales the fluid (the
     paper's 0.05 m); ``h_over_dx`` the kernel support (the project's default, 2.4 in 2D and 2.6 in
     3D; the paper's 2.4 as an option). ``dt`` defaults to the smaller of the fluid's CFL limit
-    and half the contact-particle diameter over ``debris_speed`` (m/s). ``length`` defaults to
+    and half the contact-particle diameter over ``debris_speed`` (m/s; 10 by default: pieces ride
+    the bore's front, about 2 sqrt(g h) = 6.9 m/s on the dry bed, and a 2D run at 6 m/s set the
+    tunnelling bit as building A broke). ``length`` defaults to
     :func:`channel_length`. ``iterations``: fluid passes per step (``CouplingSpec``); three by
     default, since a member freed by fracture is light against the water it holds (added-mass
     ratio ρ_f h / (ρ_s d) ≈ 8 for a 0.24 m cedar column in a 1 m bore), and one CSS pass is
@@ -209,7 +225,7 @@ def tsunami_frames(*, case: int = 2, dim: int = 2, dx: float = 0.05,
     return base.replace(
         name="tsunami_frames", dt=dt or min(base.dt, debris_dt), fluid=fluid, frame=frame,
         coupling=CouplingSpec(iterations=iterations), probes=probes,
-        numerics=dataclasses.replace(base.numerics, candidate_capacity=16 if dim == 2 else 24),
+        numerics=dataclasses.replace(base.numerics, **_capacities(dim, base.fluid)),
         params=dict(case=case, dim=dim, dx=dx, buildings=tuple(dataclasses.asdict(b) for b in buildings),
                     length=length, h_over_dx=h_over_dx, dt=dt, debris_speed=debris_speed,
                     iterations=iterations, t_end=t_end),
