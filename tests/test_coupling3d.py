@@ -321,6 +321,29 @@ def _submerged_box_scene():
                  numerics=Numerics(candidate_capacity=32, neighbour_capacity_multiplier=1.5))
 
 
+def _member_features(state):
+    """Which features (faces, edges, vertices) are wholly a member's."""
+    on_member = np.asarray(state.coupling.vertex_node) >= 0
+    edges = np.asarray(state.walls.edges)
+    return np.concatenate([np.asarray(state.coupling.segment_element) >= 0,
+                           on_member[edges[:, 0]] & on_member[edges[:, 1]], on_member])
+
+
+def _assert_balanced(physics, before, state, member):
+    """Interface balance of one coupled step: the nodal loads sum to the force the fluid exerts
+    on the member features (``walls.force``), and their moments about the origin to the
+    features' (``walls.moment`` about each feature's origin, plus origin × force), to 1e-12
+    relative; and no list overflowed, nothing went NaN."""
+    assert int(state.errors) == 0  # no overflow, NaN or unconverged solve
+    origin = np.asarray(ierp3d.features(physics.walls, before.walls).origin)[member]
+    force = np.asarray(state.walls.force)[member]
+    moment = np.asarray(state.walls.moment)[member] + np.cross(origin, force)
+    load, x = np.asarray(state.coupling.load), np.asarray(before.frame.x)
+    np.testing.assert_allclose(load[:, :3].sum(0), force.sum(0), rtol=0, atol=1e-12 * np.abs(force).sum())
+    m_nodes = np.sum(np.cross(x, load[:, :3]) + load[:, 3:], axis=0)
+    np.testing.assert_allclose(m_nodes, moment.sum(0), rtol=0, atol=1e-12 * np.abs(moment).sum())
+
+
 def test_frozen_submerged_box_stays_still_feels_its_buoyancy_and_balances():
     """One run, checked at every step.
 
@@ -339,26 +362,16 @@ def test_frozen_submerged_box_stays_still_feels_its_buoyancy_and_balances():
     physics, model, state = jf.build(scene)
     run = jax.jit(lambda s: step(physics, model, s))
     n_faces, n_edges = physics.walls.n_faces, physics.walls.n_edges
-    on_member = np.asarray(state.coupling.vertex_node) >= 0
-    edges = np.asarray(state.walls.edges)
-    member = np.concatenate([np.asarray(state.coupling.segment_element) >= 0,
-                             on_member[edges[:, 0]] & on_member[edges[:, 1]], on_member])
+    member = _member_features(state)
     assert member.sum() == 10 + 20 + 12  # the box's faces, edges, vertices: 3 rings (2 elements)
     n_steps = int(round(scene.t_end / scene.dt))
     speed, fz, t = [], [], []
     for _ in range(n_steps):
         before = state
         state = run(state)
-        assert int(state.errors) == 0  # no overflow, NaN or unconverged solve
-        origin = np.asarray(ierp3d.features(physics.walls, before.walls).origin)[member]
-        force = np.asarray(state.walls.force)[member]
-        moment = np.asarray(state.walls.moment)[member] + np.cross(origin, force)
-        load, x = np.asarray(state.coupling.load), np.asarray(before.frame.x)
-        scale = np.abs(force).sum()
-        np.testing.assert_allclose(load[:, :3].sum(0), force.sum(0), rtol=0, atol=1e-12 * scale)
-        m_nodes = np.sum(np.cross(x, load[:, :3]) + load[:, 3:], axis=0)
-        np.testing.assert_allclose(m_nodes, moment.sum(0), rtol=0, atol=1e-12 * np.abs(moment).sum())
+        _assert_balanced(physics, before, state, member)
         v = np.asarray(state.fluid.v)
+        load = np.asarray(state.coupling.load)
         speed.append(np.max(np.linalg.norm(v, axis=1)))
         fz.append(load[:, 2].sum())
         t.append(float(state.t))
@@ -474,3 +487,37 @@ def test_saddle_at_a_column_foot_is_nearly_exact():
         assert abs(err) < 1e-9 and moment < 1e-9, (err, moment)
     for err, _ in quad._errors(foot, wet, beside):
         assert abs(err) < 0.02, err
+
+
+def _submerged_ell_scene(t_end=0.2):
+    """A frozen L-frame (its three nodes fixed) of 8 cm squares fully submerged in still water 28 cm
+    deep (dx = 2 cm): a column from 4 cm above the floor, a beam from its top; 1568 lattice
+    sites less the L's."""
+    depth, tank = 0.28, (0.28, 0.16)
+    frame = _frame(((0.08, 0.08, 0.04), (0.08, 0.08, 0.16), (0.22, 0.08, 0.16)), ((0, 1), (1, 2)),
+                   fs.Rectangle(b=0.08, d=0.08))
+    frame = dataclasses.replace(frame, supports=tuple(fs.fixed(n, dim=3) for n in range(3)))
+    speed = 2.0 * np.sqrt(G * depth)
+    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0, 0.0), (*tank, depth)),), dx=DX, expected_speed=speed)
+    margin = 3 * DX
+    scene = Scene(name="submerged_ell", dim=3, dt=jf.scenes.fluid._dt(DX, speed, 0.9), t_end=t_end,
+                  domain=((-margin,) * 3, (tank[0] + margin, tank[1] + margin, 1.5 * depth + margin)),
+                  gravity=(0.0, 0.0, -G), fluid=fluid,
+                  walls=WallSpec(polygons=(open_box((0.0, 0.0, 0.0), (*tank, 1.5 * depth)),)),
+                  frame=frame, numerics=Numerics(candidate_capacity=48, neighbour_capacity_multiplier=1.5))
+    return scene, depth
+
+
+def test_frozen_submerged_l_frame_balances():
+    """A frozen L-frame under water, its joint a block (a saddle vertex at each end of the inner
+    corner's concave edge): on each of its first coupled steps the interface balances to 1e-12
+    relative, and no particle is inside the frame."""
+    scene, _ = _submerged_ell_scene()
+    physics, model, state = jf.build(scene)
+    run = jax.jit(lambda s: step(physics, model, s))
+    member = _member_features(state)
+    for _ in range(6):
+        before = state
+        state = run(state)
+        _assert_balanced(physics, before, state, member)
+    assert not np.any(inside_solids(_surfaces(scene.frame)[0].solids, np.asarray(state.fluid.x)))

@@ -50,10 +50,21 @@ def test_fracture_events_name_building_and_member():
     assert ev["building"] == "B" and ev["member"] == 0 and ev["member_name"] == "upstream column, story 1"
 
 
-def test_3d_scene_is_described_and_its_build_refused_clearly():
-    """dim=3 describes the paper's scene (four columns a story, beams round each floor); coupling
-    a 3D frame with joints is not available yet, and jf.build says so."""
+def test_3d_scene_is_described_and_its_surfaces_built():
+    """dim=3 describes the paper's scene (four columns a story, beams round each floor); its
+    fluid surface is the channel with both buildings' eight feet spliced into its floor (each
+    building one piece of members and joint blocks, ``tests/test_coupling3d.py``) and the piston;
+    at dx = 0.2 m the 0.24 m members are thinner than the kernel's support, and jf.build says
+    so."""
+    from jaxfsi.coupling.surface3d import member_surfaces
+    from jaxfsi.frame.build import _mesh
+
     scene = jf.scenes.tsunami_frames(case=2, dim=3, dx=0.2)
     assert len(scene.frame.nodes) == 24 and len(scene.frame.members) == 32
-    with pytest.raises(ValueError, match="not built yet"):
+    surfaces = member_surfaces(scene.frame, *_mesh(scene.frame, 3), scene.walls.polygons)
+    assert len(surfaces.meshes) == 2  # the channel with the buildings, the piston
+    followed = set(surfaces.vertex_node[:len(surfaces.meshes[0].vertices)].tolist())
+    feet = set(range(0, 24, 3))  # the column feet stand fixed on the floor
+    assert set(range(24)) - feet <= followed and not feet & followed
+    with pytest.raises(ValueError, match="kernel's support"):
         jf.build(scene)

@@ -9,6 +9,15 @@ continue one another in a straight line (the same section and local axes, meetin
 other member touches) make one prism with a ring at the shared node; a free end is closed by a
 cap (a quad, or a fan of triangles round the end node for a polygon).
 
+Members of one ``Rectangle`` section that meet at right angles along their local axes (an L, a
+T, a building's corner) meet in a joint block: the section's box round the joint node, whose
+vertices follow that node. Each member's prism starts at the block's face (its ring there is
+the face's corners, following the joint node); that face and the member's end face are both
+dropped and their vertices merged, so that every connected piece of the frame is one closed,
+2-manifold mesh of the union of its prisms and blocks. The block's faces load the element of
+the lowest-numbered member at the joint that ends there (any element would balance: the
+transfer passes the full moment). Other joints are refused naming the node and members.
+
 A box run whose supported end node stands on a fixed wall's quad face (its axis along the
 face's normal: a column on the floor) is spliced into that wall's mesh, so that the fluid sees
 one surface: the face is replaced by the four quads between its sides and the foot's, the foot's
@@ -17,13 +26,14 @@ edges are concave edges between the floor and the column. A foot side lying on a
 face seals the column to the wall beyond it (a column spanning a tank's breadth): its faces in
 that wall's plane are dropped and the wall is re-made as fans of triangles round the column's
 edge, whose vertices follow the column.
+Several feet on one rectangular face cut it into a grid of quads along its sides and the feet's
+(the walls beyond its sides take the cut points into fans of triangles).
 
 Faces are numbered as ``walls.mesh.MeshTopology`` numbers them (the fixed walls' first); each
 member face belongs to the element whose two nodes carry its rings (a cap: the end element), and
 its load, and that of the edges and vertices whose faces are all the member's, goes to that
 element's nodes; a feature shared with a fixed wall passes the member its part
-(``coupling.transfer``). Joints of non-collinear members (L and T) need the union of their
-prisms and are refused here; so is a Circle column standing on a wall.
+(``coupling.transfer``). A Circle column standing on a wall is refused.
 """
 
 from __future__ import annotations
@@ -48,15 +58,16 @@ class MemberSurfaces:
     """The walls a coupled 3D scene's fluid sees, and how they follow the frame.
 
     Attributes:
-        meshes: every wall, the fixed ones first (with the runs standing on them spliced in),
-            then one closed mesh per free-standing straight run of members (faces
-            counter-clockwise seen from the fluid outside them).
+        meshes: every wall, the fixed ones first (with the pieces standing on them spliced in),
+            then one closed mesh per free-standing piece of the frame (straight runs joined by
+            joint blocks; faces counter-clockwise seen from the fluid outside them).
         vertex_node: (V,) the frame node each vertex follows, −1 for fixed vertices (in
             ``MeshTopology``'s vertex order).
         vertex_offset: (V, 3) X⁰_M − X⁰_B, the vertex's reference offset from its node (m).
         segment_element: (F,) the element whose nodes receive a face's load, −1 for fixed walls
             (in ``MeshTopology``'s face order; named as in 2D, where the polygons are segments).
-        solids: the members' prisms as convex half-space sets ``(normals (k, 3), offsets (k,))``,
+        solids: the members' prisms (trimmed at their joint blocks) and the blocks as convex
+            half-space sets ``(normals (k, 3), offsets (k,))``,
             a point being inside one when ``normals @ x < offsets``, to carve the initial fluid.
         thinnest: the smallest section extent of a member (m).
         element_width: (elements,) ones: in 3D the fluid's loads are forces, not per unit depth.
