@@ -157,3 +157,27 @@ def test_other_convex_angles_are_bounded(degrees, bound):
     line, fluid, probes = _convex(degrees)
     errors = [abs(_sums(line, fluid, p)[0] / n0 - 1.0) for p in probes]
     assert max(errors) < bound, (degrees, errors)
+
+
+@pytest.mark.parametrize("thickness", [0.02, 0.005])
+def test_wet_floor_beside_a_thin_column_is_exact(thickness):
+    """Still water beside a column standing on the floor, dry behind it, the column's outline
+    spliced into the floor (floor → up the wet face → over the top → down → the floor behind):
+    along the wet floor within a support of the foot every corner is 90° or 270° and the kernel
+    sum is exact. The column is thinner than the support (2.4 dx): before the features' concave
+    cuts, the floor behind it ran on past its concave end under the column and mirrored a second
+    floor for the water (measured: Σ/n₀ up to 1.25 at 2 cm), and the far foot's point mirror
+    reflected the water through that corner (up to 1.10 at 2.5 mm)."""
+    n0 = _n0()
+    x0, top = 0.10, 0.15
+    line = Polyline(vertices=((-0.06, top), (-0.06, 0.0), (x0, 0.0), (x0, top), (x0 + thickness, top),
+                              (x0 + thickness, 0.0), (x0 + thickness + 0.04, 0.0)))
+    g = np.stack(np.meshgrid(np.arange(-47, 80), np.arange(0, 60)), -1).reshape(-1, 2)
+    pts = (g + 0.5) * FINE
+    fluid = pts[pts[:, 0] < x0]
+    # On quadrature nodes (the full lattice's sum is n₀ exactly), from the foot to 2 supports out.
+    probes = [(x0 - (k + 0.5) * FINE, (m + 0.5) * FINE) for k in (0, 3, 8, 19, 38) for m in (0, 4, 12)]
+    for probe in probes:
+        total, moment = _sums(line, fluid, probe)
+        assert abs(total / n0 - 1.0) < 1e-9, (probe, total / n0)
+        assert np.all(np.abs(moment) < 1e-9), (probe, moment)

@@ -10,8 +10,12 @@ neighbours of i itself. Each (i, j, k) triple carries a weight:
   wall inside the segment. The segment is open-ended (not clipped) under a concave corner, where
   eq. (8)'s inclusion–exclusion expects the whole mirror; clipped at convex corners, flat joints and
   open ends, so that a flat wall split into segments is counted exactly once. The crossing point is
-  symmetric in i and j, which keeps the PPE operator symmetric.
-* concave corner (θ < π): the point mirror through the vertex, weighted (2π − 3θ)/θ (eq. 8).
+  symmetric in i and j, which keeps the PPE operator symmetric. At a concave end both particles
+  must also be in front of the neighbouring polygon: the whole mirror eq. (8) expects is that of
+  the corner's fluid wedge, and fluid behind the neighbour (beyond a member thinner than the
+  support, above a step lower than it) belongs to other features.
+* concave corner (θ < π): the point mirror through the vertex, weighted (2π − 3θ)/θ (eq. 8), for
+  pairs whose particles both lie in front of both polygons (the corner's wedge).
 * convex corner (θ > π): the wall block B behind both polygons must be mirrored once. A segment's
   reflection maps B onto its own region O = R(B); the segment keeps a pair only when both
   particles lie in O, i.e. their reflections land behind the other polygon, in the wall rather
@@ -94,16 +98,30 @@ def features(physics: WallPhysics, walls: WallState) -> Features:
 
     # Region cuts, half-planes through the vertex that each particle of a pair must pass. A
     # segment's at a convex end: its reflection of x lies behind the neighbour, R n_adj·(x − c) ≤ 0.
-    # A convex corner's: in front of both polygons and outside both segments' regions.
+    # A convex corner's: in front of both polygons and outside both segments' regions. A concave
+    # corner's: in front of both polygons.
     n_in, n_out = _left_normal(t_in), _left_normal(t_out)
     cut_in = ierp3d.reflect(n_out, n_in)    # the incoming segment's cut at its end
     cut_out = ierp3d.reflect(n_in, n_out)   # the outgoing segment's cut at its start
-    zero = jnp.zeros_like(x)
     seg_cut_lo = jnp.where(convex[a_idx][:, None], -cut_out[a_idx], 0.0)
     seg_cut_hi = jnp.where(convex[b_idx][:, None], -cut_in[b_idx], 0.0)
-    corner_cuts = jnp.where(convex[:, None, None], jnp.stack([n_in, n_out, cut_in, cut_out], 1), 0.0)
-    seg_cuts = jnp.stack([seg_cut_lo, seg_cut_hi, zero[a_idx], zero[a_idx]], 1)
-    seg_cut_points = jnp.stack([x[a_idx], x[b_idx], x[a_idx], x[a_idx]], 1)
+    # A segment's at a concave end: in front of the neighbour there, n_adj·(x − c) ≥ 0. The run-on
+    # past that end is meant for the corner's own fluid wedge, in front of both polygons; without
+    # the cut it also mirrors what lies behind the neighbour, within the support only where the
+    # neighbour is a member thinner than the support (the floor behind a column running on under
+    # it and mirroring a second floor for the water on the other side) or is shorter than the
+    # support (a low step). At a near-flat concave corner the cut removes only a wedge (π − θ)
+    # wide along the neighbour's back, which holds fluid only where the wall there is thinner
+    # than (π − θ) times the distance: the switch at FLAT_TOLERANCE stays continuous in practice.
+    seg_front_lo = jnp.where(concave[a_idx][:, None], n_in[a_idx], 0.0)
+    seg_front_hi = jnp.where(concave[b_idx][:, None], n_out[b_idx], 0.0)
+    # A concave corner's point mirror, likewise, is eq. (8)'s image of its own wedge alone: each
+    # particle in front of both polygons (a convex corner's first two cuts too).
+    front = (concave | convex)[:, None, None]
+    corner_cuts = jnp.concatenate([jnp.where(front, jnp.stack([n_in, n_out], 1), 0.0),
+                                   jnp.where(convex[:, None, None], jnp.stack([cut_in, cut_out], 1), 0.0)], 1)
+    seg_cuts = jnp.stack([seg_cut_lo, seg_cut_hi, seg_front_lo, seg_front_hi], 1)
+    seg_cut_points = jnp.stack([x[a_idx], x[b_idx], x[a_idx], x[b_idx]], 1)
 
     n_seg = physics.n_segments
     seg_kind = jnp.full((n_seg,), KIND_POLYGON)
