@@ -230,13 +230,13 @@ class _Frame(eqx.Module):
     conn: jax.Array
 
 
-def _box_walls():
-    """A free box member's mesh as walls, and its coupling state."""
-    frame = _frame(((0.0, 0.0, 0.0), (1.0, 0.2, 0.1)), ((0, 1),), fs.Rectangle(b=0.1, d=0.15))
+def _box_walls(frame=None):
+    """A free frame's mesh as walls (default: one box member), and its coupling state."""
+    frame = frame or _frame(((0.0, 0.0, 0.0), (1.0, 0.2, 0.1)), ((0, 1),), fs.Rectangle(b=0.1, d=0.15))
     surf, nodes, conn = _surfaces(frame)
     physics, walls = mesh_walls(MeshTopology(WallSpec(polygons=surf.meshes), 0.01, 0.05),
                                 candidate_capacity=8, slip=False, dtype=jnp.float64)
-    coupling = state_at_rest(surf, 3, 6, jnp.float64)
+    coupling = state_at_rest(surf, len(nodes), 6, jnp.float64)
     return physics, walls, coupling, jnp.asarray(nodes), jnp.asarray(conn)
 
 
@@ -270,14 +270,19 @@ def test_vertices_follow_their_nodes_rigidly_in_3d():
     np.testing.assert_allclose(offsets, np.linalg.norm(coupling.vertex_offset, axis=1), rtol=1e-12)
 
 
-def test_nodal_loads_balance_the_link_forces_exactly_in_3d():
-    """Random link forces on a bent, rotated box's faces, edges and vertices, at points on and
-    past the axis ends: the nodal forces sum to Σ f and their moments about the origin,
-    Σ x_n × F_n + M_n, to Σ x × f, to round-off (eqs. (25)–(27) with the full moment)."""
-    wphys, walls, coupling, nodes, conn = _box_walls()
-    rot = jnp.stack([exp_so3(jnp.array(w)) for w in ([0.1, 0.0, 0.2], [0.0, -0.3, 0.1], [0.2, 0.2, 0.0])])
-    frame = _Frame(x=nodes.at[1].add(jnp.array([0.0, 0.05, -0.03])), rot=rot, v=jnp.zeros((3, 6)),
-                   a=jnp.zeros((3, 6)), conn=conn)
+@pytest.mark.parametrize("shape", ["box", "ell"])
+def test_nodal_loads_balance_the_link_forces_exactly_in_3d(shape):
+    """Random link forces on a bent, rotated box's (or L-frame's: its joint block's faces, the
+    saddle vertices) faces, edges and vertices, at points on and past the axis ends: the nodal
+    forces sum to Σ f and their moments about the origin, Σ x_n × F_n + M_n, to Σ x × f, to
+    round-off (eqs. (25)–(27) with the full moment)."""
+    ell = _ell_and_tee()[0] if shape == "ell" else None
+    wphys, walls, coupling, nodes, conn = _box_walls(ell)
+    n = len(nodes)
+    spin = jax.random.uniform(jax.random.PRNGKey(1), (n, 3), minval=-0.3, maxval=0.3)
+    rot = jnp.stack([exp_so3(w) for w in spin])
+    frame = _Frame(x=nodes.at[1].add(jnp.array([0.0, 0.05, -0.03])), rot=rot, v=jnp.zeros((n, 6)),
+                   a=jnp.zeros((n, 6)), conn=conn)
     walls = place_walls(coupling, frame, walls)
     n_links = 96
     k1, k2, k3 = jax.random.split(jax.random.PRNGKey(0), 3)
@@ -286,7 +291,7 @@ def test_nodal_loads_balance_the_link_forces_exactly_in_3d():
     point = jax.random.uniform(k3, (n_links, 3), minval=-0.3, maxval=1.3)
     loads = WallLoads(force=None, moment=None, power=None, link_force=force, link_point=point,
                       link_feature=feature, link_power=jnp.zeros(n_links))
-    model = CouplingModel(width=jnp.ones(2), relaxation=jnp.asarray(0.5))
+    model = CouplingModel(width=jnp.ones(conn.shape[0]), relaxation=jnp.asarray(0.5))
     out = nodal_loads(coupling, model, frame, walls, loads, 6)
     live = (feature < wphys.n_features)[:, None]
     f_total = jnp.sum(jnp.where(live, force, 0.0), 0)

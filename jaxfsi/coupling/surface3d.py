@@ -521,8 +521,8 @@ def _stand_several(mesh, floor, feet, tol):
 
     su = cuts(np.concatenate([xy[:, 0] for xy in coords]), lu)
     sw = cuts(np.concatenate([xy[:, 1] for xy in coords]), lw)
-    known = {**{(0, 0): corner[0], (len(su) - 1, 0): corner[1], (len(su) - 1, len(sw) - 1): corner[2],
-                (0, len(sw) - 1): corner[3]}}
+    known = {(0, 0): corner[0], (len(su) - 1, 0): corner[1], (len(su) - 1, len(sw) - 1): corner[2],
+             (0, len(sw) - 1): corner[3]}
     for r, xy in zip(rings, coords):
         for vid, (a, b) in zip(r, xy):
             known[(int(np.argmin(np.abs(np.subtract(su, a)))), int(np.argmin(np.abs(np.subtract(sw, b)))))] = vid
@@ -537,7 +537,6 @@ def _stand_several(mesh, floor, feet, tol):
                 verts.append(c[0] + a * u + b * w)
     verts = np.array(verts)
     v_node = np.concatenate([v_node, np.full(len(verts) - len(v_node), -1)])
-    normal = np.cross(u, w)
     holes = [(verts[r], np.cross(verts[r[1]] - verts[r[0]], verts[r[2]] - verts[r[1]])) for r in rings]
     new_faces = []
     for i in range(len(su) - 1):
@@ -545,8 +544,8 @@ def _stand_several(mesh, floor, feet, tol):
             centre = c[0] + 0.5 * (su[i] + su[i + 1]) * u + 0.5 * (sw[j] + sw[j + 1]) * w
             if any(_inside_polygon(centre, h, n / np.linalg.norm(n), tol) for h, n in holes):
                 continue
-            quad = (grid[i, j], grid[i + 1, j], grid[i + 1, j + 1], grid[i, j + 1])
-            new_faces.append(quad if np.cross(u, w) @ normal > 0 else quad[::-1])
+            # counter-clockwise about u × w, the face's normal into the fluid
+            new_faces.append((grid[i, j], grid[i + 1, j], grid[i + 1, j + 1], grid[i, j + 1]))
     dropped = {floor} | {foot["cap"] for foot in feet}
     # the face's sides, each with its cut points in order from one corner to the next
     border = [[grid[i, 0] for i in range(len(su))], [grid[len(su) - 1, j] for j in range(len(sw))],
