@@ -103,17 +103,15 @@ def test_unsupported_member_geometry_is_refused():
         _surfaces(flat)
 
 
-def _manifold(mesh, open_rim=None):
-    """Whether every edge but the rim's is in exactly two faces, run once each way (closed,
-    consistently oriented), and the faces round every vertex make one fan (2-manifold)."""
+def _manifold(mesh):
+    """Whether every edge is in exactly two faces, run once each way (closed, consistently
+    oriented), and the faces round every vertex make one fan (2-manifold)."""
     directed = {}
     for f in mesh.faces:
         for k in range(len(f)):
             e = (f[k], f[(k + 1) % len(f)])
             directed[e] = directed.get(e, 0) + 1
-    v = np.asarray(mesh.vertices)
-    rim = (lambda e: False) if open_rim is None else (lambda e: open_rim(v[e[0]]) and open_rim(v[e[1]]))
-    if any(c != 1 or (directed.get(e[::-1], 0) != 1 and not rim(e)) for e, c in directed.items()):
+    if any(c != 1 or directed.get(e[::-1], 0) != 1 for e, c in directed.items()):
         return False
     fans = {}
     for f in mesh.faces:  # at vertex f[k]: the face turns from edge to f[k+1] to edge from f[k-1]
@@ -124,19 +122,21 @@ def _manifold(mesh, open_rim=None):
         seen, at = 1, links[start]
         while at != start and at in links:
             at, seen = links[at], seen + 1
-        if seen != len(links) and not (open_rim is not None and at not in links):
+        if seen != len(links):
             return False
     return True
 
 
-def _union_checks(surf, volume, open_rim=None, fluid_volume=None):
-    """The union surface's invariants: 2-manifold, closed and oriented (but for a tank's rim);
-    every face's centroid a hair outside it along its normal lies outside every member's prism
-    and joint block (no face inside another member) and a hair inside lies in one (faces face
-    the fluid); enclosed volume = the union's (analytic) to 1e-12 relative."""
+def _union_checks(surf, volume, fluid_volume=None):
+    """The union surface's invariants: 2-manifold, closed and oriented; every face's centroid a
+    hair outside it along its normal lies outside every member's prism and joint block (no face
+    inside another member) and, for a member's face, a hair inside lies in one (faces face the
+    fluid); the enclosed volume is the union's ``volume`` (analytic) to 1e-12 relative, or, for
+    the frame standing in a closed tank of ``fluid_volume``, minus the tank's less the union's
+    (the tank's faces face the fluid inside it)."""
     face = 0
     for mesh in surf.meshes:
-        assert _manifold(mesh, open_rim)
+        assert _manifold(mesh)
         v = np.asarray(mesh.vertices)
         for corners in mesh.faces:
             c = v[list(corners)]
