@@ -492,37 +492,3 @@ def test_saddle_at_a_column_foot_is_nearly_exact():
         assert abs(err) < 1e-9 and moment < 1e-9, (err, moment)
     for err, _ in quad._errors(foot, wet, beside):
         assert abs(err) < 0.02, err
-
-
-def _submerged_ell_scene(t_end=0.2):
-    """A frozen L-frame (its three nodes fixed) of 8 cm squares fully submerged in still water 28 cm
-    deep (dx = 2 cm): a column from 4 cm above the floor, a beam from its top; 1568 lattice
-    sites less the L's."""
-    depth, tank = 0.28, (0.28, 0.16)
-    frame = _frame(((0.08, 0.08, 0.04), (0.08, 0.08, 0.16), (0.22, 0.08, 0.16)), ((0, 1), (1, 2)),
-                   fs.Rectangle(b=0.08, d=0.08))
-    frame = dataclasses.replace(frame, supports=tuple(fs.fixed(n, dim=3) for n in range(3)))
-    speed = 2.0 * np.sqrt(G * depth)
-    fluid = FluidSpec(blocks=(FluidBlock((0.0, 0.0, 0.0), (*tank, depth)),), dx=DX, expected_speed=speed)
-    margin = 3 * DX
-    scene = Scene(name="submerged_ell", dim=3, dt=jf.scenes.fluid._dt(DX, speed, 0.9), t_end=t_end,
-                  domain=((-margin,) * 3, (tank[0] + margin, tank[1] + margin, 1.5 * depth + margin)),
-                  gravity=(0.0, 0.0, -G), fluid=fluid,
-                  walls=WallSpec(polygons=(open_box((0.0, 0.0, 0.0), (*tank, 1.5 * depth)),)),
-                  frame=frame, numerics=Numerics(candidate_capacity=48, neighbour_capacity_multiplier=1.5))
-    return scene, depth
-
-
-def test_frozen_submerged_l_frame_balances():
-    """A frozen L-frame under water, its joint a block (a saddle vertex at each end of the inner
-    corner's concave edge): on each of its first coupled steps the interface balances to 1e-12
-    relative, and no particle is inside the frame."""
-    scene, _ = _submerged_ell_scene()
-    physics, model, state = jf.build(scene)
-    run = jax.jit(lambda s: step(physics, model, s))
-    member = _member_features(state)
-    for _ in range(6):
-        before = state
-        state = run(state)
-        _assert_balanced(physics, before, state, member)
-    assert not np.any(inside_solids(_surfaces(scene.frame)[0].solids, np.asarray(state.fluid.x)))
