@@ -20,8 +20,10 @@ from jaxfsi.coupling.types import CouplingModel
 from jaxfsi.frame import spec as fs
 from jaxfsi.frame.build import _mesh
 from jaxfsi.scenes.coupled import floating_beam, retaining_column
+from jaxfsi.sph import stage as fluid_stage
 from jaxfsi.sph.isph import WallLoads
 from jaxfsi.step import step
+from jaxfsi.walls import ierp
 from jaxfsi.walls.topology import Topology, polyline_walls
 
 RHO, G = 1000.0, 9.81
@@ -502,3 +504,62 @@ def test_wall_terms_are_continuous_as_a_mid_node_bends_through_flat(monkeypatch)
     ((coarse, refined, _),) = largest_steps(((0.5e-3, 1.5e-3),))
     assert np.all(refined > 0.9 * coarse)
 
+
+
+def _frozen_frame_in_water(nodes, members):
+    """A frame of 2 cm members (thinner than the kernel's 2.4 cm support: pairs across them cut)
+    fixed at its first node, standing on the floor of a 0.3 m tank of still water 0.25 m deep,
+    its faces on the particle lattice's half-spacing lines (dx = 1 cm)."""
+    frame = fs.FrameSpec(nodes=nodes, members=tuple(fs.Member(a, b) for a, b in members),
+                         sections=(fs.Rectangle(b=1.0, d=0.02),),
+                         materials=(fs.Material(E=1e12, nu=0.3, sigma_y=1e30, rho=1000.0),),
+                         supports=(fs.fixed(0, dim=2),), plasticity=False)
+    tank = jf.Polyline(vertices=((0.0, 0.3), (0.0, 0.0), (0.3, 0.0), (0.3, 0.3)))
+    return jf.Scene(name="joint", dim=2, dt=1e-4, t_end=0.1, domain=((-0.05, -0.05), (0.35, 0.35)),
+                    gravity=(0.0, -G), walls=jf.WallSpec(polygons=(tank,)), frame=frame,
+                    fluid=jf.FluidSpec(blocks=(jf.FluidBlock((0.0, 0.0), (0.3, 0.25)),), dx=0.01),
+                    # a particle in a joint's inner corner has the floor, faces split at every
+                    # node and their corners as candidates: more than 16
+                    numerics=jf.Numerics(candidate_capacity=32))
+
+
+_COLUMN = ((0.15, 0.0), (0.15, 0.06), (0.15, 0.12))
+
+
+@pytest.mark.parametrize("nodes, members", [
+    (_COLUMN, ((0, 1), (1, 2))),  # a column standing on the floor
+    (_COLUMN + ((0.23, 0.12),), ((0, 1), (1, 2), (2, 3))),  # an L-joint on it
+    (_COLUMN + ((0.23, 0.06),), ((0, 1), (1, 2), (1, 3))),  # a T-joint
+], ids=["column", "L", "T"])
+def test_joint_kernel_sums(nodes, members):
+    """Σ V W / n₀ of every particle within 1.5 supports of a member's corner, as the fluid step
+    computes it (its pair list with the pairs across a member cut, its wall links, eq. (7)'s ghost
+    sum; read from its density ρ Σ V W / n₀). Every corner is 90° (the feet, the joints' inner
+    corners) or 270° (the joints' outer corners, the members' ends) and on the lattice the mirrors
+    map it onto itself: exact farther than a support from every convex corner. Within it the cut
+    drops the pairs whose line passes the corner's block, which no mirror replaces: measured
+    |Σ/n₀ − 1| ≤ 0.0442 (at the two 270° corners of a member's end, 2 dx apart, and at the L's
+    outer corner). Before the concave cuts of ``walls.ierp.features``: 1.171 n₀ at the feet and
+    beside the column under the L's beam (the floor and faces running on under the member)."""
+    physics, model, state = jf.build(_frozen_frame_in_water(nodes, members))
+    nbrs, _ = fluid_stage.update_neighbours(physics, state)
+    out = fluid_stage.fluid_step(physics, model, state, nbrs)
+    assert int(out.errors) == 0
+    kernel_sum = np.asarray(out.rho) / float(model.fluid.density)
+    feats = ierp.features(physics.walls, state.walls)
+    kind = np.asarray(feats.kind)[physics.walls.n_segments:]
+    vertex = np.asarray(state.walls.vertices)
+    member = vertex[:, 0] > 0.05  # the tank's own corners are far from the frame
+    x = np.asarray(state.fluid.x)
+    live = np.asarray(state.fluid.mask) & (x[:, 1] < 0.2)  # a support below the free surface
+
+    def distance(corners):
+        return np.min(np.linalg.norm(x[:, None] - corners[None], axis=2), axis=1)
+
+    support = physics.fluid.support
+    near = live & (distance(vertex[member & (kind > 1)]) < 1.5 * support)
+    by_convex = distance(vertex[member & (kind == ierp.KIND_CONVEX)]) < support
+    error = np.abs(kernel_sum - 1.0)
+    assert np.sum(near & ~by_convex) > 20
+    assert np.max(error[near & ~by_convex]) < 1e-9, x[near & ~by_convex][np.argmax(error[near & ~by_convex])]
+    assert np.max(error[near & by_convex]) < 0.045

@@ -166,8 +166,9 @@ def test_wet_floor_beside_a_thin_column_is_exact(thickness):
     along the wet floor within a support of the foot every corner is 90° or 270° and the kernel
     sum is exact. The column is thinner than the support (2.4 dx): before the features' concave
     cuts, the floor behind it ran on past its concave end under the column and mirrored a second
-    floor for the water (measured: Σ/n₀ up to 1.25 at 2 cm), and the far foot's point mirror
-    reflected the water through that corner (up to 1.10 at 2.5 mm)."""
+    floor for the water (measured at the foot: Σ/n₀ = 1.249 at 2 cm, 1.276 at 5 mm); with the
+    segments' cut alone, the far foot's point mirror still reflected the water through that
+    corner (1.027 at 5 mm)."""
     n0 = _n0()
     x0, top = 0.10, 0.15
     line = Polyline(vertices=((-0.06, top), (-0.06, 0.0), (x0, 0.0), (x0, top), (x0 + thickness, top),
