@@ -109,20 +109,17 @@ def test_column_base_breaks_in_still_water():
     to the member features' forces and moments to 1e-12 relative on the first three steps after
     the break and every tenth (each link's force goes to one element: exact up to round-off);
     and the energy of fluid and frame never above its start (no prescribed motion here) by more
-    than 1 % of the releasable energy, the water's potential P_f(0) = 39.2 J/m.
+    than 0.5 % of the releasable energy, the water's potential P_f(0) = 39.2 J/m.
 
     Three fluid passes per step (``CouplingSpec.iterations``): the freed column's added-mass
     ratio ρ_f H/(ρ_s d) is 10, and the single CSS pass is unstable for it (measured: the
     column's kinetic energy alternates 3 ↔ 67 J/m from step to step and E − E(0) reaches
     +36.8 J/m, 94 % of P_f(0), by 0.04 s; two passes end in NaN). With three passes the peak is
-    +0.31 J/m (0.78 %), at the fourth step (+0.36 J/m, 0.92 %, if the release forces' work,
-    −0.06 J/m and not booked by the ledger, were). That rest is not the coupling's: the same outline as
-    fixed walls, with no frame, makes a jet at the column's foot (+1.1 J/m within six steps):
-    the floor piece behind the column runs on past its concave end at the column's back face,
-    under the column to the water side, and mirrors a second floor for the particles near the
-    wet floor (Σ V W = 1.18 to 1.25 n₀ there). Cutting that run-on to pairs in front of the
-    neighbouring face leaves a peak of +0.001 J/m (0.003 %). So the bound asserted here is 1 %,
-    not the issue's 0.5 %, until the wall model stops that run-on."""
+    +0.00037 J/m (0.001 %). Before the wall model's concave cuts (``walls.ierp.features``) it was
+    +0.31 J/m (0.78 %), and not the coupling's: the same outline as fixed walls, with no frame,
+    made a jet at the column's foot (+1.1 J/m within six steps), the floor piece behind the
+    column running on past its concave end under the column to the water side and mirroring a
+    second floor there (Σ V W = 1.18 to 1.25 n₀ along the wet floor)."""
     scene = _breakable(retaining_column(dx=0.02, E=1e9, rho=500.0, members=1, dt=1e-3), 3.5e4)
     scene = scene.replace(coupling=jf.CouplingSpec(iterations=3))
     physics, model, state = jf.build(scene)
@@ -181,7 +178,7 @@ def test_column_base_breaks_in_still_water():
     assert np.all(np.isin(node[attached], np.asarray(fr.conn)[:2].reshape(-1)))
     moved = np.abs(np.asarray(fr.x)[np.asarray(fr.conn)[0, 0], 0] - 0.22)
     assert moved > 1e-3  # the freed foot slid
-    assert peak <= 0.01 * releasable, (peak, releasable)
+    assert peak <= 0.005 * releasable, (peak, releasable)
 
 
 def test_frames_that_cannot_break_trace_no_switching(monkeypatch):
