@@ -36,7 +36,7 @@ def test_tsunami_set_up_is_the_papers():
     assert piston.times == (0.0, 0.1, 0.9, 1.0)
     assert [v[0] for v in piston.velocity] == [0.0, 3.0, 3.0, 0.0]
     assert scene.domain[1][1] == pytest.approx(8.0 + 3 * 0.1)
-    assert scene.dt <= 0.5 * 0.02 / 6.0 + 1e-15
+    assert scene.dt <= 0.5 * 0.02 / 10.0 + 1e-15
     supports = {s.node for s in scene.frame.supports}
     assert supports == {0, 3, 6, 9} and all(all(s.dofs) for s in scene.frame.supports)
     case1 = jf.scenes.tsunami_frames(case=1, dim=2, dx=0.1)
@@ -68,3 +68,63 @@ def test_3d_scene_is_described_and_its_surfaces_built():
     assert set(range(24)) - feet <= followed and not feet & followed
     with pytest.raises(ValueError, match="kernel's support"):
         jf.build(scene)
+
+
+#: The 2D case 2 at dx = 0.1 m, float64 (``python benchmarks/tsunami.py --case 2 --dim 2 --dx 0.1
+#: --t-end 3.0``): (time s, element, end) of every broken end up to 2.9 s.
+CASE2_2D_SEQUENCE = ((1.513, 0, 0), (1.635, 4, 0), (1.640, 1, 1), (1.871, 5, 1), (1.879, 4, 1),
+                     (2.005, 0, 1), (2.488, 12, 0), (2.488, 13, 0), (2.566, 13, 1), (2.608, 16, 0),
+                     (2.863, 17, 1))
+
+
+def _members_and_water_apart(path, n_elements, half):
+    """At every saved frame of the run in ``path``: the lowest section corner of any element end
+    (m, negative below the floor), the lowest particle (m), and how many particles lie inside a
+    member's section (more than 1 cm inside its faces)."""
+    import h5py
+
+    lowest_corner, lowest_particle, inside = np.inf, np.inf, 0
+    with h5py.File(path / "output.h5") as f:
+        for frame in f["frames"].values():
+            xn, conn, xf = frame["frame/x"][:], frame["frame/conn"][:n_elements], frame["fluid/x"][:]
+            lowest_particle = min(lowest_particle, xf[:, 1].min())
+            for a, b in conn:
+                axis = xn[b] - xn[a]
+                length = np.linalg.norm(axis)
+                t = axis / length
+                n = np.array([-t[1], t[0]])
+                lowest_corner = min(lowest_corner, min(xn[a, 1], xn[b, 1]) - half * abs(n[1]))
+                rel = xf - xn[a]
+                along, across = rel @ t, rel @ n
+                inside += int(np.sum((along > 0) & (along < length) & (np.abs(across) < half - 0.01)))
+    return lowest_corner, lowest_particle, inside
+
+
+def test_case_2_in_2d_breaks_a_then_b(tmp_path):
+    """The 2D analogue of the paper's case 2 at dx = 0.1 m (600 particles, 2,900 steps, three
+    fluid passes a step): the bore breaks A's upstream first-story column at its base first, then
+    A's downstream first-story column at its base and the upstream one at the second-floor joint;
+    A's upper story is carried off, and B's upstream first-story column breaks at its base (the
+    paper's order). Asserted: the whole sequence as a regression (the same ends in the same
+    order; times within 0.05 s, the spacing the issue sets for order to count); no error bit; at
+    every saved frame no particle below the floor or inside a member, and no section corner
+    below the floor by half a contact particle's diameter (contact acts at the particles, whose
+    outermost points lie on the faces; measured −6.3 mm, d_c = 20 mm); the energy ledger (fluid
+    + frame + dissipated) never above its start plus the piston's work by more than 1 % of that
+    work (measured: +3.3 J/m)."""
+    scene = jf.scenes.tsunami_frames(case=2, dim=2, dx=0.1, t_end=2.9)
+    result = jf.run(scene, save_dt=0.05, out=tmp_path, progress=False)
+    events = fracture_sequence(scene, result.summary["fractures"])
+    assert [(e["element"], e["end"]) for e in events] == [(el, end) for _, el, end in CASE2_2D_SEQUENCE]
+    np.testing.assert_allclose([e["time"] for e in events], [t for t, _, _ in CASE2_2D_SEQUENCE], atol=0.05)
+    first = events[0]
+    assert (first["building"], first["member_name"], first["end"]) == ("A", "upstream column, story 1", 0)
+    assert max(e["time"] for e in events if e["building"] == "A") < min(
+        e["time"] for e in events if e["building"] == "B")
+    work = float(result.state.energy.wall_work)
+    assert work > 0 and np.max(result.series["energy_excess"]) <= 0.01 * work
+    d_c = scene.frame.contact.particle_diameter
+    corner, particle, inside = _members_and_water_apart(
+        tmp_path, len(scene.frame.members) * scene.frame.elements_per_member,
+        0.5 * scene.frame.sections[0].d)
+    assert corner > -0.5 * d_c and particle > 0.0 and inside == 0, (corner, particle, inside)
