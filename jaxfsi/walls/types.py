@@ -97,8 +97,10 @@ class Features(eqx.Module):
             a concave corner (eq. (8) expects the whole mirror), 0 at convex, flat or open ends
             (clipped), the corner's strength between (``ierp.concave_strength``).
         cut_point, cut_dir, cut_closed: (F, 4, dim), (F, 4, dim), (F, 4) half-planes through a
-            convex vertex that each particle of a pair must pass, (x − p)·u ≥ 0 (closed) or > 0:
-            a segment's region at a convex end, a convex corner's region; u = 0 where unused.
+            vertex that each particle of a pair must pass, (x − p)·u ≥ 0 (closed) or > 0: a
+            segment's region at a convex end, a convex corner's region; at a concave end the
+            front of the neighbouring segment (slots 2–3 of a segment), and a concave corner's
+            wedge; u = 0 where unused.
         weight: (F,) kernel factor: eq. (8) at concave corners, :func:`ierp3d.convex_corner_weight`
             at convex ones, 1 for segments.
         vel_a, vel_b: (F, dim) wall velocity at a and b (both the vertex velocity for corners).
