@@ -2,10 +2,14 @@
 
     python benchmarks/tsunami.py --case 2 --dim 2 --dx 0.1 [--t-end 2.0] [--out benchmarks/results]
 
-Writes ``tsunami_case<C>_<dim>d_dx<D>.json`` (wall time per simulated second, particles, steps,
-fracture events with building and member, peak base shear per building, peak memory, machine)
-and a ``..._t<T>.png`` snapshot of the end state (particles coloured by pressure, members by yield
-function, broken ends marked; 2D). Run with ``--t-end`` at the times a snapshot is wanted.
+    python benchmarks/tsunami.py --case 2 --dim 2 --dx 0.1 --t-end 3.0 --dtype float32
+
+Writes ``tsunami_case<C>_<dim>d_dx<D>[_float32].json`` (wall time per simulated second, of it the
+compile and the stepping, particles, steps, fracture events with building and member, peak base
+shear per building, peak memory, machine) and a ``..._t<T>.png`` snapshot of the end state
+(particles coloured by pressure, members by yield function, broken ends marked; 2D). Run with
+``--t-end`` at the times a snapshot is wanted; ``--dtype float32`` for state and operators in
+float32 (the PPE is solved in float64).
 """
 
 from __future__ import annotations
@@ -65,7 +69,7 @@ def main():
 
     scene = tsunami_frames(case=args.case, dim=args.dim, dx=args.dx, t_end=args.t_end, dtype=args.dtype,
                            iterations=args.iterations)
-    stem = f"tsunami_case{args.case}_{args.dim}d_dx{args.dx:g}"
+    stem = f"tsunami_case{args.case}_{args.dim}d_dx{args.dx:g}" + ("" if args.dtype == "float64" else f"_{args.dtype}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.time()
@@ -78,6 +82,7 @@ def main():
         t_end=float(result.state.t),
         particles=int(physics.fluid.n_particles), steps=int(result.summary.get("steps", 0)),
         wall_s=wall, wall_s_per_simulated_s=wall / max(float(result.state.t), 1e-12),
+        compile_s=result.summary.get("compile_s"), run_s=result.summary.get("run_s"),
         errors=result.summary.get("errors"),
         fractures=fracture_sequence(scene, result.summary.get("fractures", [])),
         peak_base_shear={k[len("base_shear_"):]: float(np.max(np.abs(v))) for k, v in series.items()

@@ -24,6 +24,7 @@ import dataclasses
 import equinox as eqx
 import jax.numpy as jnp
 
+from ..build import lattice
 from ..coupling.probes import EnergyExcess, InterfaceForce
 from ..frame import spec as fs
 from ..frame.probes import Fractures
@@ -156,8 +157,7 @@ def _capacities(dim: int, fluid) -> dict:
     (memory) with more candidate slots."""
     if dim == 3:
         return {"candidate_capacity": 24}
-    n = sum(round((b.hi[0] - b.lo[0]) / fluid.dx) * round((b.hi[1] - b.lo[1]) / fluid.dx)
-            for b in fluid.blocks)
+    n = sum(len(lattice(b.lo, b.hi, fluid.dx)) for b in fluid.blocks)  # the build's particles
     return {"candidate_capacity": 24, "wall_rows": n, "wall_links": 8 * n}
 
 
