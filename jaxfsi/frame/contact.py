@@ -205,9 +205,10 @@ def forces(fphys, fmodel, fstate, compliance, k_e, *, dt):
     sets, pairs, min_gap, errors = [], jnp.int32(0), jnp.asarray(jnp.inf, dtype), jnp.int32(0)
     if fphys.n_walls:
         f_n, f_t, f_s, pairs, min_gap = wall_forces(fphys, fmodel, fstate, v_pred, compliance, dt=dt)
-        conn = jnp.broadcast_to(fstate.conn, f_n.shape[:-1])  # (W, el, 2): each set on its element's ends
-        flat = lambda a: a.reshape((-1,) + a.shape[-2:])  # noqa: E731
-        sets.append((flat(f_n), flat(f_t), flat(f_s), conn.reshape(-1, 2)))
+        # each set on its element's two ends, padded to the four nodes of a member pair (zero force)
+        flat = lambda a: jnp.concatenate([a, jnp.zeros_like(a)], -2).reshape((-1, 4) + a.shape[-1:])  # noqa: E731
+        conn = jnp.broadcast_to(jnp.tile(fstate.conn, (1, 2)), f_n.shape[:2] + (4,))
+        sets.append((flat(f_n), flat(f_t), flat(f_s), conn.reshape(-1, 4)))
     if fphys.contact_pairs:
         cm = fmodel.contact
         reach = jnp.max(_safe_norm(cm.ring), axis=1) + 0.5 * cm.diameter
@@ -216,20 +217,23 @@ def forces(fphys, fmodel, fstate, compliance, k_e, *, dt):
                                                         fphys.contact_pairs)
         f_n, f_t, f_s, n_m, gap_m = member_contact.member_forces(fphys, fmodel, fstate, v_pred, reach, cand, valid,
                                                                  dt=dt)
-        flat = lambda a: a.reshape((a.shape[0], -1) + a.shape[3:])  # noqa: E731  (c, 4 element ends, …)
-        sets.append((flat(f_n), flat(f_t), flat(f_s), fstate.conn[cand].reshape(cand.shape[0], -1)))
+        flat = lambda a: a.reshape((a.shape[0], 4) + a.shape[3:])  # noqa: E731  (c, 4 element ends, ndof)
+        sets.append((flat(f_n), flat(f_t), flat(f_s), fstate.conn[cand].reshape(cand.shape[0], 4)))
         pairs, min_gap = pairs + n_m, jnp.minimum(min_gap, gap_m)
         errors = flag(count > fphys.contact_pairs, ErrorBit.CONTACT_OVERFLOW)
-    n = fphys.n_nodes * fphys.ndof
-    dense = lambda f, nodes: jax.vmap(lambda f, nodes: zero.at[nodes].add(f).reshape(-1))(f, nodes)  # noqa: E731
-    normal, slip_f, push = (jnp.concatenate([dense(s[k], s[3]) for s in sets]) for k in range(3))  # (sets, n)
+    normal, slip_f, push, nodes = (jnp.concatenate([s[k] for s in sets]) for k in range(4))  # (sets, 4, ndof)
     e = fmodel.contact.restitution
+
+    def solve():
+        operator, free = simultaneous.step_operator(fphys, fmodel, fstate.conn, k_e, dt)
+        return simultaneous.set_scales(normal, nodes, v_pred, operator, free, e, dt)
+
     # a step without any impulse skips the frame's operator and the solve (under vmap: a select)
-    alpha = jax.lax.cond(jnp.any(normal != 0.0), lambda: simultaneous.scales(
-        normal, v_pred.reshape(-1), simultaneous.step_inverse(fphys, fmodel, fstate.conn, k_e, dt), e, dt),
-        lambda: jnp.zeros(normal.shape[0], dtype))
-    stab = jnp.sum(push, 0).reshape(zero.shape)
-    total = (alpha @ normal + simultaneous.grip(alpha, normal, push, e) @ slip_f).reshape(zero.shape) + stab
+    alpha = jax.lax.cond(jnp.any(normal != 0.0), solve, lambda: jnp.zeros(normal.shape[0], dtype))
+    on_nodes = lambda f: zero.at[nodes].add(f)  # noqa: E731
+    stab = on_nodes(push)
+    grip = simultaneous.grip(alpha, normal, push, e)
+    total = on_nodes(alpha[:, None, None] * normal + grip[:, None, None] * slip_f) + stab
     errors = errors | flag(fastest_particle(fphys, fmodel, fstate, v_pred) * dt > 0.5 * fmodel.contact.diameter,
                            ErrorBit.CONTACT_TUNNELLING)
     state = ContactState(force=zero, stabilising=zero, work=jnp.zeros((), dtype),

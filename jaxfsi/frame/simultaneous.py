@@ -11,6 +11,11 @@ set's force keeps its shape and is scaled by α_k ≥ 0, the scales solved toget
   the (1 − γ) share of the next (:mod:`.effective_mass`). A set's mode velocity is b_k = F_k·ṽ (ṽ the
   Newmark predictor), and the Delassus operator W_kl = Δt F_k A⁻¹ F_l couples the sets through the
   whole frame, not only through the touched elements.
+* A set acts on a few nodes (an element's two on a wall, two elements' four in a pair), so its
+  force is held as blocks on those nodes, never as a vector of the whole frame. Only the sets with
+  an impulse enter the solve: up to ``ACTIVE`` of them are gathered (the rest have α = 0 and
+  change nothing), so that the solve, its right-hand sides A⁻¹ F_k and the sweeps scale with the
+  contacts of the step rather than with the candidate slots; a step with more takes all slots.
 * The inelastic impulses α⁰ ≥ 0 minimise q(α) = α·b + ½ αᵀWα (the kinetic energy change in the
   metric of A): projected Gauss–Seidel, ``SWEEPS`` fixed sweeps (static shapes, traced and
   differentiable through ``lax.fori_loop``). Each coordinate step lowers q from q(0) = 0.
@@ -28,17 +33,20 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float, Int
 
 from .assembly import lumped_mass
 from .contact import _safe_norm
+from .linear import _equilibrated_solve
 
 SWEEPS = 30  # Gauss–Seidel sweeps over the contact sets per step
+ACTIVE = 64  # sets with an impulse solved in a compact system (more: the full set of slots)
 
 
-def step_inverse(fphys, fmodel, conn, k_e, dt) -> Float[Array, "n n"]:
-    """A⁻¹ = (M + β Δt² K)⁻¹ of the whole frame on its free DOFs (n = nodes · ndof; zero on held
-    DOFs and massless slots), from the element tangents ``k_e`` (el, nd, nd) at the step's start."""
+def step_operator(fphys, fmodel, conn, k_e, dt) -> tuple[Float[Array, "n n"], Bool[Array, " n"]]:
+    """A = M + β Δt² K of the whole frame (n = nodes · ndof), from the element tangents ``k_e``
+    (el, nd, nd) at the step's start, with the identity on held DOFs and massless slots, and which
+    DOFs are free."""
     nn, ndof = fphys.n_nodes, fphys.ndof
     n = nn * ndof
     mass = lumped_mass(fphys, fmodel, conn).reshape(-1)
@@ -47,18 +55,52 @@ def step_inverse(fphys, fmodel, conn, k_e, dt) -> Float[Array, "n n"]:
     stiff = jnp.zeros((n, n), k_e.dtype).at[dofs[:, :, None], dofs[:, None, :]].add(k_e)
     free = ~fmodel.fixed.reshape(-1) & (mass > 0.0)
     both = free[:, None] & free[None, :]
-    operator = jnp.where(both, jnp.diag(mass) + fmodel.newmark_beta * dt**2 * stiff, jnp.eye(n, dtype=k_e.dtype))
-    return jnp.where(both, jnp.linalg.inv(operator), 0.0)
+    return jnp.where(both, jnp.diag(mass) + fmodel.newmark_beta * dt**2 * stiff, jnp.eye(n, dtype=k_e.dtype)), free
 
 
-def scales(forces, v_pred, a_inv, e, dt) -> Float[Array, " k"]:
-    """The scales α (k,) of the sets' nodal forces ``forces`` (k, n) held over the step, from the
-    predicted velocities ``v_pred`` (n,), A⁻¹ (n, n) and the restitution e (see the module
-    docstring). A set without force (an empty slot) keeps α = 0."""
-    b = forces @ v_pred
-    w = dt * (forces @ a_inv) @ forces.T
+def delassus(forces, nodes, v_pred, operator, free, dt) -> tuple[Float[Array, " k"], Float[Array, "k k"]]:
+    """The sets' mode velocities b = F·ṽ (k,) and Delassus operator W = Δt F A⁻¹ Fᵀ (k, k) from
+    their nodal forces ``forces`` (k, m, ndof) on ``nodes`` (k, m), the predicted velocities
+    ``v_pred`` (nodes, ndof) and the step's operator (:func:`step_operator`): one factorisation of
+    A for the k right-hand sides, zero on held DOFs."""
+    nn, ndof = v_pred.shape
+    k = forces.shape[0]
+    b = jnp.einsum("kmd,kmd->k", forces, v_pred[nodes])
+    columns = jnp.zeros((nn, ndof, k), forces.dtype).at[nodes, :, jnp.arange(k)[:, None]].add(forces)
+    columns = jnp.where(free[:, None], columns.reshape(nn * ndof, k), 0.0)
+    solved = jax.vmap(lambda c: _equilibrated_solve(operator, c), 1, 1)(columns)  # one LU: A is shared
+    return b, dt * columns.T @ jnp.where(free[:, None], solved, 0.0)
+
+
+def set_scales(forces, nodes, v_pred, operator, free, e, dt) -> Float[Array, " k"]:
+    """The scales α (k,) of the sets' normal forces ``forces`` (k, m, ndof) on ``nodes`` (k, m) held
+    over the step (see the module docstring): the sets with a force, up to ``ACTIVE``, gathered
+    into a compact system; a step with more solves all k."""
+    used = jnp.any(forces != 0.0, axis=(1, 2))
+    k = forces.shape[0]
+
+    def solve(f, nd, on):
+        b, w = delassus(f, nd, v_pred, operator, free, dt)
+        return scales(b, w, on, e)
+
+    if k <= ACTIVE:
+        return solve(forces, nodes, used)
+
+    def compact():
+        idx = jnp.nonzero(used, size=ACTIVE, fill_value=0)[0]
+        on = jnp.arange(ACTIVE) < jnp.sum(used)
+        alpha = solve(jnp.where(on[:, None, None], forces[idx], 0.0), nodes[idx], on)
+        return jnp.zeros(k, forces.dtype).at[idx].add(jnp.where(on, alpha, 0.0))
+
+    return jax.lax.cond(jnp.sum(used) <= ACTIVE, compact, lambda: solve(forces, nodes, used))
+
+
+def scales(b, w, used, e) -> Float[Array, " k"]:
+    """The scales α (k,) of the sets of mode velocities ``b`` (k,), Delassus operator ``w`` (k, k)
+    and the restitution e (see the module docstring); ``used`` (k,): the sets with a force (an
+    empty slot keeps α = 0)."""
     diag = jnp.diagonal(w)
-    usable = diag > 0.0
+    usable = used & (diag > 0.0)
     inv_diag = jnp.where(usable, 1.0 / jnp.where(usable, diag, 1.0), 0.0)
 
     def sweep(_, carry):
@@ -72,18 +114,17 @@ def scales(forces, v_pred, a_inv, e, dt) -> Float[Array, " k"]:
     curvature = alpha @ w @ alpha
     ok = curvature > 0.0
     best = jnp.where(ok, -(alpha @ b) / jnp.where(ok, curvature, 1.0), 0.0)
-    return toward_explicit((1.0 + e) * best * alpha, b, w, forces)
+    return toward_explicit((1.0 + e) * best * alpha, b, w, used)
 
 
-def toward_explicit(alpha, b, w, forces) -> Float[Array, " k"]:
+def toward_explicit(alpha, b, w, used) -> Float[Array, " k"]:
     """The point α + t max(1 − α, 0), t ∈ [0, 1] as large as the energy allows, from the solved
     scales α up towards the sets' own impulses where those are larger (α = 1): the largest t at
     which the energy change ΔK = α·b + ½ αᵀWα stays ≤ 0 (a quadratic in t; ΔK ≤ 0 at t = 0).
     Impulses sized alone that are firmer than the solve's and together add no energy are kept
     (t = 1: an elastic rod pushing on in a long impact is stopped step by step more firmly than
     the one-step solve would); where they would, the solve's share takes over as far as needed;
-    a set sized too weakly alone takes the solve's. Empty slots stay 0."""
-    used = jnp.any(forces != 0.0, axis=1)
+    a set sized too weakly alone takes the solve's. Empty slots (not ``used``) stay 0."""
     d = jnp.where(used, jnp.maximum(1.0 - alpha, 0.0), 0.0)  # only up towards an impulse larger than solved
     grad = b + w @ alpha
     q0 = jnp.minimum(alpha @ b + 0.5 * alpha @ w @ alpha, 0.0)
@@ -98,11 +139,11 @@ def toward_explicit(alpha, b, w, forces) -> Float[Array, " k"]:
 def grip(alpha, normal, push, e) -> Float[Array, " k"]:
     """The scales of the sets' friction forces (k,): the ratio of a set's solved normal force to the
     one its friction was sized on, (α_k |N_k| + |S_k|)/(|N_k| + |S_k|) (N_k the normal impulse's
-    nodal force ``normal``, S_k the push-out's ``push``, (k, n)), so that sliding friction stays μ times
+    nodal force ``normal``, S_k the push-out's ``push``, (k, m, ndof)), so that sliding friction stays μ times
     the solved normal force (Coulomb), at most 2/(1 + e): the stick cap (1 + e) m |v_t| turns the
     slip of the set's mode into −e times itself, and scaled by 2/(1 + e) it reverses the slip at its
     own speed, no faster (no energy gained along the slip)."""
-    size_n, size_s = _safe_norm(normal), _safe_norm(push)
+    size_n, size_s = (_safe_norm(f.reshape(f.shape[0], -1)) for f in (normal, push))
     total = size_n + size_s
     ratio = jnp.where(total > 0.0, (alpha * size_n + size_s) / jnp.where(total > 0.0, total, 1.0), 0.0)
     return jnp.minimum(ratio, 2.0 / (1.0 + e))

@@ -350,15 +350,52 @@ def test_simultaneous_scales_add_no_energy():
     for trial in range(20):
         forces = jax.numpy.asarray(rng.normal(size=(k, n)) * rng.uniform(0.0, 2e3, size=(k, 1)))
         v = jax.numpy.asarray(rng.normal(size=n))
-        alpha = simultaneous.scales(forces, v, a_inv, e, dt)
         b, w = forces @ v, dt * forces @ a_inv @ forces.T
+        alpha = simultaneous.scales(b, w, jax.numpy.ones(k, bool), e)
         change = float(alpha @ b + 0.5 * alpha @ w @ alpha)
         assert np.all(np.asarray(alpha) >= 0.0) and change <= 1e-12 * float(jax.numpy.abs(b).sum())
     one = forces[:1] * jax.numpy.sign(-(forces[:1] @ v))[:, None]  # approaching: b < 0
     b1, w1 = float(one[0] @ v), float(dt * one[0] @ a_inv @ one[0])
     one = one * (0.1 * -b1 / w1)  # a tenth of the impulse that stops it
     b1, w1 = float(one[0] @ v), float(dt * one[0] @ a_inv @ one[0])
-    alpha = simultaneous.scales(one, v, a_inv, e, dt)
+    alpha = simultaneous.scales(jax.numpy.array([b1]), jax.numpy.array([[w1]]), jax.numpy.ones(1, bool), e)
     assert b1 + w1 * float(alpha[0]) == pytest.approx(-e * b1, rel=1e-12)
     gentle = one * ((1.0 + 0.6) * -b1 / w1)  # sized for a rebound at 0.6 > e: adds no energy
-    assert float(simultaneous.scales(gentle, v, a_inv, e, dt)[0]) == pytest.approx(1.0, rel=1e-12)
+    b1, w1 = float(gentle[0] @ v), float(dt * gentle[0] @ a_inv @ gentle[0])
+    assert float(simultaneous.scales(jax.numpy.array([b1]), jax.numpy.array([[w1]]), jax.numpy.ones(1, bool),
+                                     e)[0]) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_simultaneous_compact_solve_equals_the_whole(monkeypatch):
+    """The sets with an impulse gathered into the compact system give the same scales as the
+    solve over every slot, with more of them than the compact system holds too (it then takes all
+    slots), and the blocked nodal forces give the dense Delassus operator Δt F A⁻¹ Fᵀ (held DOFs
+    removed) and F·ṽ to round-off (random positive operator, float64)."""
+    from jaxfsi.frame import simultaneous
+
+    jnp = jax.numpy
+    rng = np.random.default_rng(5)
+    nn, ndof, k, e, dt = 8, 3, 10, 0.15, 5e-4
+    n = nn * ndof
+    root = rng.normal(size=(n, n))
+    free = np.arange(n) >= ndof  # node 0 held
+    a = np.where(free[:, None] & free[None, :], root @ root.T + n * np.eye(n), np.eye(n))
+    nodes = rng.integers(0, nn, size=(k, 4))
+    used = rng.uniform(size=k) < 0.4
+    forces = rng.normal(size=(k, 4, ndof)) * 1e3 * used[:, None, None]
+    v = rng.normal(size=(nn, ndof))
+    dense = np.zeros((k, n))
+    for s in range(k):
+        for m in range(4):
+            dense[s, nodes[s, m] * ndof:(nodes[s, m] + 1) * ndof] += forces[s, m]
+    a_inv = np.linalg.inv(a) * (free[:, None] & free[None, :])
+    args = (jnp.asarray(forces), jnp.asarray(nodes), jnp.asarray(v), jnp.asarray(a), jnp.asarray(free), e, dt)
+    b, w = simultaneous.delassus(*args[:5], dt)
+    w_ref = dt * dense @ a_inv @ dense.T
+    assert np.allclose(b, dense @ v.reshape(-1), rtol=0, atol=1e-12 * np.abs(b).max())
+    assert np.allclose(w, w_ref, rtol=0, atol=1e-12 * np.abs(w_ref).max())
+    whole = simultaneous.scales(b, w, jnp.asarray(used), e)
+    assert 2 <= used.sum() and np.all(np.asarray(whole)[~used] == 0.0)
+    for active in (used.sum(), used.sum() - 1):  # room for all sets with an impulse, and too little
+        monkeypatch.setattr(simultaneous, "ACTIVE", int(active))
+        assert np.allclose(simultaneous.set_scales(*args), whole, rtol=1e-12, atol=0)
