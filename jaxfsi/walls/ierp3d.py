@@ -100,7 +100,7 @@ def features(physics: MeshPhysics, walls: MeshState) -> MeshFeatures:
     """The per-step feature table (faces, edges, vertices) from the current vertex positions."""
     x, vel, acc = walls.vertices, walls.velocity, walls.acceleration
     n_f, n_e, n_v = physics.n_faces, physics.n_edges, physics.n_vertices
-    n_bounds = max(8, 2 * physics.max_valence)
+    n_bounds = max(12, 2 * physics.max_valence)
     pi = math.pi
 
     # Faces: plane, centroid.
@@ -157,24 +157,33 @@ def features(physics: MeshPhysics, walls: MeshState) -> MeshFeatures:
     fk = jnp.clip(fe, 0, n_e - 1)
     first = walls.edge_faces[fk, 0] == jnp.arange(n_f)[:, None]
     f_dir = jnp.where(first[..., None], u[fk, 0], jnp.where(e_flat[fk][..., None], -u[fk, 0], u[fk, 1]))
-    f_sides = (ea[fk], f_dir, fe_ok & ~e_concave[fk], first, jnp.zeros_like(first))
     f_cut = jnp.where(first[..., None], e_cut[fk, 0], e_cut[fk, 1])
-    f_cuts = (ea[fk], -f_cut, fe_ok & e_convex[fk], jnp.ones_like(first), jnp.ones_like(first))
-    f_bounds = [jnp.concatenate(pair, axis=1) for pair in zip(f_sides, f_cuts)]
+    relaxed, run_on, v_at, wedge_a, wedge_b, chain_to = _inner_saddle_sides(
+        walls, normal, owner, t, e_concave, e_convex, v_saddle, ve_ok, vk)
+    f_sides = (ea[fk], f_dir, fe_ok & ~e_concave[fk] & ~run_on, first, jnp.zeros_like(first))
+    yes_f = jnp.ones_like(first)
+    f_cuts = (jnp.where(relaxed[..., None], x[v_at], ea[fk]), jnp.where(relaxed[..., None], wedge_a, -f_cut),
+              fe_ok & (e_convex[fk] | relaxed), yes_f, yes_f)
+    f_alts = (x[v_at], wedge_b, relaxed, yes_f, yes_f)
+    f_bounds = [jnp.concatenate(parts, axis=1) for parts in zip(f_sides, f_cuts, f_alts)]
 
     # Edge bounds: the midpoint within [a, b) at clipped ends (each particle at a convex vertex);
     # each particle in a convex edge's wedge (slots 2–3, also the guard's region) and its region.
     clip_lo = ~v_concave[walls.edges[:, 0]]
     clip_hi = ~v_concave[walls.edges[:, 1]]
     yes, no = jnp.ones_like(two), jnp.zeros_like(two)
+    # slot 8: a convex edge on a collinear chain to an inner saddle keeps each particle on its
+    # side of the saddle, as the chain's last edge does at the saddle itself
+    saddle_x = x[jnp.clip(chain_to, 0, n_v - 1)]
+    towards = jnp.sign(jnp.sum((0.5 * (ea + eb) - saddle_x) * t, -1))[:, None] * t
     e_bounds = (
-        jnp.stack([ea, eb, ea, ea, ea, ea, ea, ea], axis=1),
-        jnp.stack([t, -t, -u[:, 0], -u[:, 1], n_adj[:, 0], n_adj[:, 1], e_cut[:, 0], e_cut[:, 1]],
-                  axis=1),
-        jnp.stack([clip_lo, clip_hi] + [e_convex] * 6, axis=1),
-        jnp.stack([yes, no, no, no, no, no, no, no], axis=1),
+        jnp.stack([ea, eb, ea, ea, ea, ea, ea, ea, saddle_x], axis=1),
+        jnp.stack([t, -t, -u[:, 0], -u[:, 1], n_adj[:, 0], n_adj[:, 1], e_cut[:, 0], e_cut[:, 1],
+                   towards], axis=1),
+        jnp.stack([clip_lo, clip_hi] + [e_convex] * 6 + [chain_to >= 0], axis=1),
+        jnp.stack([yes, no, no, no, no, no, no, no, no], axis=1),
         jnp.stack([(v_convex | v_saddle)[walls.edges[:, 0]], (v_convex | v_saddle)[walls.edges[:, 1]]]
-                  + [two] * 6, axis=1),
+                  + [two] * 6 + [yes], axis=1),
     )
 
     # Vertex bounds: each particle on the far side of every edge direction (a convex cone); at a
@@ -230,6 +239,72 @@ def features(physics: MeshPhysics, walls: MeshState) -> MeshFeatures:
         bound_each=bounds[4],
         side_on=jnp.concatenate([fe_ok, jnp.zeros((n_e + n_v, 4), bool)]),
     )
+
+
+#: Collinear convex edges followed from an inner saddle (a member's side split by its rings): the
+#: faces along them within this many edges take the saddle's region rule.
+CHAIN_EDGES = 4
+
+
+def _inner_saddle_sides(walls: MeshState, normal, owner, t, e_concave, e_convex, v_saddle, ve_ok, vk):
+    """Face sides beside an inner saddle: a vertex with one concave edge (faces A, B: an L's inner
+    corner) and two convex ones (the members' side edges, each between a face in a third plane C
+    and A or B). Near it the fluid octant W in front of A, B and C (the convex edges' common
+    wedge) is served by the edges' and the vertex's mirrors alone; the plane C must serve every
+    other particle in front of it: the faces of C take a pair when each particle lies behind A or
+    behind B (not in W), whatever the crossing point, and the quadrant of C's plane past both
+    convex edges (open to W) is taken by the faces along the first convex edge (their side there
+    runs on). No region made of half-spaces alone does this: the pairs between the octants beside
+    the two members (behind A, in front of B; in front of A, behind B) cross C anywhere.
+
+    Returns, per face side (F, 4): whether its cut is the saddle's "behind A or behind B" (a
+    convex side along the collinear chain of a convex edge from an inner saddle, or the side
+    starting at an inner saddle's corner, for faces of C), whether the side runs on, the saddle's
+    vertex, and the in-between directions −n_A, −n_B (slots 4–7 and their alternatives 8–11)."""
+    n_e = t.shape[0]
+    n_v = walls.vertex_edges.shape[0]
+    edges = walls.edges
+    inner = v_saddle & (jnp.sum(ve_ok & e_concave[vk], 1) == 1) & (jnp.sum(ve_ok & e_convex[vk], 1) == 2)
+    concave_at = jnp.take_along_axis(vk, jnp.argmax(ve_ok & e_concave[vk], 1)[:, None], 1)[:, 0]
+    first_convex = jnp.take_along_axis(vk, jnp.argmax(ve_ok & e_convex[vk], 1)[:, None], 1)[:, 0]
+    n_a, n_b = normal[owner[concave_at, 0]], normal[owner[concave_at, 1]]
+
+    def follow(end):
+        """The inner saddle (or −1) reached from each convex edge's ``end`` along collinear
+        convex edges, and whether the chain arrives on that saddle's first convex edge."""
+        cur, v = jnp.arange(n_e), edges[:, end]
+        alive, found, arrived = e_convex, jnp.full(n_e, -1), jnp.zeros(n_e, bool)
+        for _ in range(CHAIN_EDGES):
+            hit = alive & inner[v]
+            found = jnp.where(hit, v, found)
+            arrived = jnp.where(hit, cur == first_convex[v], arrived)
+            cand = vk[v]
+            nxt_ok = (ve_ok[v] & e_convex[cand] & (cand != cur[:, None])
+                      & (jnp.abs(jnp.sum(t[cand] * t[cur][:, None], -1)) > 1.0 - 1e-9))
+            nxt = jnp.take_along_axis(cand, jnp.argmax(nxt_ok, 1)[:, None], 1)[:, 0]
+            alive = alive & ~hit & jnp.any(nxt_ok, 1)
+            far = jnp.where(edges[nxt, 0] == v, edges[nxt, 1], edges[nxt, 0])
+            cur, v = jnp.where(alive, nxt, cur), jnp.where(alive, far, v)
+        return found, arrived
+
+    found_0, arrived_0 = follow(0)
+    found_1, arrived_1 = follow(1)
+    saddle = jnp.where(found_0 >= 0, found_0, found_1)
+    runs = jnp.where(found_0 >= 0, arrived_0, arrived_1)
+
+    fe = walls.face_edges
+    fk = jnp.clip(fe, 0, n_e - 1)
+    corner = walls.faces
+    on_chain = (fe >= 0) & e_convex[fk] & (saddle[fk] >= 0)
+    at_corner = (fe >= 0) & inner[corner]
+    v_at = jnp.where(on_chain, saddle[fk], jnp.where(at_corner, corner, 0))
+    v_at = jnp.clip(v_at, 0, n_v - 1)
+    # faces of the plane C: normal across both of the concave edge's faces'
+    in_c = ((jnp.abs(jnp.sum(normal[:, None] * n_a[v_at], -1)) < 0.5)
+            & (jnp.abs(jnp.sum(normal[:, None] * n_b[v_at], -1)) < 0.5))
+    relaxed = (on_chain | at_corner) & in_c
+    run_on = on_chain & in_c & runs[fk]
+    return relaxed, run_on, v_at, -n_a[v_at], -n_b[v_at], saddle
 
 
 def passes(value, closed):
@@ -291,10 +366,18 @@ def mirror(feat: MeshFeatures, x_i, x_j):
     rel_i = jnp.sum((x_i - feat.bound_point) * feat.bound_dir, -1)
     rel_j = jnp.sum((x_j - feat.bound_point) * feat.bound_dir, -1)
     pair = jnp.where(face, (d_j * rel_i + d_i * rel_j) / denom, 0.5 * (rel_i + rel_j))
-    ok = jnp.where(feat.bound_each,
-                   passes(rel_i, feat.bound_closed) & passes(rel_j, feat.bound_closed),
-                   passes(pair, feat.bound_closed))
-    inside = jnp.all(~feat.bound_on | ok)
+    # A face's slots 8–11 are alternatives of its slots 4–7: each particle passes either (the
+    # region beside an inner saddle, see :func:`_inner_saddle_sides`).
+    slot = jnp.arange(rel_i.shape[0])
+    alternative = face & (slot >= 8) & (slot < 12)
+    grouped = face & (slot >= 4) & (slot < 8)
+
+    def each(rel):
+        ok_p = passes(rel, feat.bound_closed)
+        return ok_p | (grouped & jnp.roll(feat.bound_on & ok_p, -4))
+
+    ok = jnp.where(feat.bound_each, each(rel_i) & each(rel_j), passes(pair, feat.bound_closed))
+    inside = jnp.all(~feat.bound_on | alternative | ok)
 
     weight = jnp.where(face, jnp.where(in_front & inside, 1.0, 0.0),
                        jnp.where(corner & inside, feat.weight, 0.0))
