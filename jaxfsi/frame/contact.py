@@ -225,11 +225,13 @@ def forces(fphys, fmodel, fstate, compliance, k_e, *, dt):
     e = fmodel.contact.restitution
 
     def solve():
-        operator, free = simultaneous.step_operator(fphys, fmodel, fstate.conn, k_e, dt)
-        return simultaneous.set_scales(normal, nodes, v_pred, operator, free, e, dt)
+        step_solve = simultaneous.step_solver(fphys, fmodel, fstate.conn, k_e, dt)
+        return simultaneous.set_scales(normal, nodes, v_pred, step_solve, e, dt)
 
     # a step without any impulse skips the frame's operator and the solve (under vmap: a select)
-    alpha = jax.lax.cond(jnp.any(normal != 0.0), solve, lambda: jnp.zeros(normal.shape[0], dtype))
+    alpha, solved = jax.lax.cond(jnp.any(normal != 0.0), solve,
+                                 lambda: (jnp.zeros(normal.shape[0], dtype), jnp.bool_(True)))
+    errors = errors | flag(~solved, ErrorBit.CG_NOT_CONVERGED)
     on_nodes = lambda f: zero.at[nodes].add(f)  # noqa: E731
     stab = on_nodes(push)
     grip = simultaneous.grip(alpha, normal, push, e)

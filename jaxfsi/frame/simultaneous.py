@@ -37,62 +37,74 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .assembly import lumped_mass
 from .contact import _safe_norm
-from .linear import _equilibrated_solve
+from .linear import Tangent, _equilibrated_solve, krylov_solve
 
 SWEEPS = 30  # Gauss–Seidel sweeps over the contact sets per step
 ACTIVE = 64  # sets with an impulse solved in a compact system (more: the full set of slots)
 
 
-def step_operator(fphys, fmodel, conn, k_e, dt) -> tuple[Float[Array, "n n"], Bool[Array, " n"]]:
-    """A = M + β Δt² K of the whole frame (n = nodes · ndof), from the element tangents ``k_e``
-    (el, nd, nd) at the step's start, with the identity on held DOFs and massless slots, and which
-    DOFs are free."""
+def step_solver(fphys, fmodel, conn, k_e, dt):
+    """The solve X = A⁻¹ C of the step's operator A = M + β Δt² K (n = nodes · ndof) for
+    right-hand sides ``C`` (n, k), from the element tangents ``k_e`` (el, nd, nd) at the step's
+    start, by the frame's own linear solver: one LU of the assembled A (dense frames), or the
+    block-Jacobi preconditioned Krylov method of :mod:`.linear` on A's element and node blocks,
+    never assembled (``FrameSpec.linear_solver``). Returns solve: C ↦ (X, converged), X zero on
+    held DOFs and massless slots (their rows of C are not used)."""
     nn, ndof = fphys.n_nodes, fphys.ndof
     n = nn * ndof
-    mass = lumped_mass(fphys, fmodel, conn).reshape(-1)
-    dofs = (conn[:, :, None] * ndof + jnp.arange(ndof)[None, None, :]).reshape(conn.shape[0], -1)  # (el, nd)
-    k_e = jnp.where(fmodel.mask[:, None, None], k_e, 0.0)
-    stiff = jnp.zeros((n, n), k_e.dtype).at[dofs[:, :, None], dofs[:, None, :]].add(k_e)
-    free = ~fmodel.fixed.reshape(-1) & (mass > 0.0)
+    mass = lumped_mass(fphys, fmodel, conn)
+    k_e = fmodel.newmark_beta * dt**2 * jnp.where(fmodel.mask[:, None, None], k_e, 0.0)
+    free = ~fmodel.fixed.reshape(-1) & (mass.reshape(-1) > 0.0)
+    operator = Tangent(element=k_e, node=jax.vmap(jnp.diag)(mass), conn=conn)
+    if fphys.matrix_free:
+        def solve(c):
+            x, ok, _ = krylov_solve(operator, jnp.where(free, c.T, 0.0), ~free, tol=fmodel.krylov_tol,
+                                    max_iter=fphys.krylov_max_iter, symmetric=fphys.dim == 2)
+            return jnp.where(free[:, None], x.T, 0.0), ok
+        return solve
     both = free[:, None] & free[None, :]
-    return jnp.where(both, jnp.diag(mass) + fmodel.newmark_beta * dt**2 * stiff, jnp.eye(n, dtype=k_e.dtype)), free
+    a = jnp.where(both, operator.dense(), jnp.eye(n, dtype=k_e.dtype))
+
+    def solve(c):
+        x = jax.vmap(lambda col: _equilibrated_solve(a, col), 1, 1)(jnp.where(free[:, None], c, 0.0))  # one LU
+        return jnp.where(free[:, None], x, 0.0), jnp.bool_(True)
+    return solve
 
 
-def delassus(forces, nodes, v_pred, operator, free, dt) -> tuple[Float[Array, " k"], Float[Array, "k k"]]:
+def delassus(forces, nodes, v_pred, solve, dt) -> tuple[Float[Array, " k"], Float[Array, "k k"], Bool[Array, ""]]:
     """The sets' mode velocities b = F·ṽ (k,) and Delassus operator W = Δt F A⁻¹ Fᵀ (k, k) from
     their nodal forces ``forces`` (k, m, ndof) on ``nodes`` (k, m), the predicted velocities
-    ``v_pred`` (nodes, ndof) and the step's operator (:func:`step_operator`): one factorisation of
-    A for the k right-hand sides, zero on held DOFs."""
+    ``v_pred`` (nodes, ndof) and the step's solve (:func:`step_solver`), and whether it converged."""
     nn, ndof = v_pred.shape
     k = forces.shape[0]
     b = jnp.einsum("kmd,kmd->k", forces, v_pred[nodes])
     columns = jnp.zeros((nn, ndof, k), forces.dtype).at[nodes, :, jnp.arange(k)[:, None]].add(forces)
-    columns = jnp.where(free[:, None], columns.reshape(nn * ndof, k), 0.0)
-    solved = jax.vmap(lambda c: _equilibrated_solve(operator, c), 1, 1)(columns)  # one LU: A is shared
-    return b, dt * columns.T @ jnp.where(free[:, None], solved, 0.0)
+    columns = columns.reshape(nn * ndof, k)
+    solved, ok = solve(columns)
+    return b, dt * columns.T @ solved, ok
 
 
-def set_scales(forces, nodes, v_pred, operator, free, e, dt) -> Float[Array, " k"]:
+def set_scales(forces, nodes, v_pred, solve, e, dt) -> tuple[Float[Array, " k"], Bool[Array, ""]]:
     """The scales α (k,) of the sets' normal forces ``forces`` (k, m, ndof) on ``nodes`` (k, m) held
-    over the step (see the module docstring): the sets with a force, up to ``ACTIVE``, gathered
-    into a compact system; a step with more solves all k."""
+    over the step (see the module docstring), and whether the step's solve converged: the sets
+    with a force, up to ``ACTIVE``, gathered into a compact system; a step with more solves all k."""
     used = jnp.any(forces != 0.0, axis=(1, 2))
     k = forces.shape[0]
 
-    def solve(f, nd, on):
-        b, w = delassus(f, nd, v_pred, operator, free, dt)
-        return scales(b, w, on, e)
+    def solved(f, nd, on):
+        b, w, ok = delassus(f, nd, v_pred, solve, dt)
+        return scales(b, w, on, e), ok
 
     if k <= ACTIVE:
-        return solve(forces, nodes, used)
+        return solved(forces, nodes, used)
 
     def compact():
         idx = jnp.nonzero(used, size=ACTIVE, fill_value=0)[0]
         on = jnp.arange(ACTIVE) < jnp.sum(used)
-        alpha = solve(jnp.where(on[:, None, None], forces[idx], 0.0), nodes[idx], on)
-        return jnp.zeros(k, forces.dtype).at[idx].add(jnp.where(on, alpha, 0.0))
+        alpha, ok = solved(jnp.where(on[:, None, None], forces[idx], 0.0), nodes[idx], on)
+        return jnp.zeros(k, forces.dtype).at[idx].add(jnp.where(on, alpha, 0.0)), ok
 
-    return jax.lax.cond(jnp.sum(used) <= ACTIVE, compact, lambda: solve(forces, nodes, used))
+    return jax.lax.cond(jnp.sum(used) <= ACTIVE, compact, lambda: solved(forces, nodes, used))
 
 
 def scales(b, w, used, e) -> Float[Array, " k"]:

@@ -389,8 +389,9 @@ def test_simultaneous_compact_solve_equals_the_whole(monkeypatch):
         for m in range(4):
             dense[s, nodes[s, m] * ndof:(nodes[s, m] + 1) * ndof] += forces[s, m]
     a_inv = np.linalg.inv(a) * (free[:, None] & free[None, :])
-    args = (jnp.asarray(forces), jnp.asarray(nodes), jnp.asarray(v), jnp.asarray(a), jnp.asarray(free), e, dt)
-    b, w = simultaneous.delassus(*args[:5], dt)
+    solve = lambda c: (jnp.asarray(a_inv) @ c, True)  # noqa: E731
+    args = (jnp.asarray(forces), jnp.asarray(nodes), jnp.asarray(v), solve, e, dt)
+    b, w, _ = simultaneous.delassus(*args[:4], dt)
     w_ref = dt * dense @ a_inv @ dense.T
     assert np.allclose(b, dense @ v.reshape(-1), rtol=0, atol=1e-12 * np.abs(b).max())
     assert np.allclose(w, w_ref, rtol=0, atol=1e-12 * np.abs(w_ref).max())
@@ -398,4 +399,20 @@ def test_simultaneous_compact_solve_equals_the_whole(monkeypatch):
     assert 2 <= used.sum() and np.all(np.asarray(whole)[~used] == 0.0)
     for active in (used.sum(), used.sum() - 1):  # room for all sets with an impulse, and too little
         monkeypatch.setattr(simultaneous, "ACTIVE", int(active))
-        assert np.allclose(simultaneous.set_scales(*args), whole, rtol=1e-12, atol=0)
+        compact = jax.jit(lambda f, nd, v: simultaneous.set_scales(f, nd, v, solve, e, dt)[0])
+        assert np.allclose(compact(*args[:3]), whole, rtol=1e-12, atol=0)
+    # the step's operator solved by the frame's LU and by its matrix-free Krylov method alike
+    from jaxfsi.frame.assembly import internal_forces, section_constants, section_matrices
+
+    pile = sf.beam_pile()
+    solved, c = [], None
+    for solver in ("dense", "matrix_free"):
+        frame = dataclasses.replace(pile.frame, linear_solver=solver)
+        ph, mo, st = build_frame(frame, dim=2, dtype="float64", dt=pile.dt, gravity=pile.gravity)
+        d_m = section_matrices(ph, st, *section_constants(ph, mo))
+        k0 = internal_forces(ph, mo, st, d_m, jnp.zeros((ph.n_nodes, ph.ndof)))[1]
+        c = jnp.asarray(rng.normal(size=(ph.n_nodes * ph.ndof, 3))) if c is None else c
+        x, ok = jax.jit(lambda c: simultaneous.step_solver(ph, mo, st.conn, k0, pile.dt)(c))(c)
+        solved.append(np.asarray(x))
+        assert bool(ok) and ph.matrix_free == (solver == "matrix_free")
+    assert np.allclose(solved[1], solved[0], rtol=0, atol=1e-10 * np.abs(solved[0]).max())
