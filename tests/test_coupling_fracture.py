@@ -8,6 +8,7 @@ import jax
 import numpy as np
 import pytest
 import shapely
+from coupled_testing import inside_members
 from shapely.geometry import LineString
 
 import jaxfsi as jf
@@ -152,13 +153,8 @@ def test_column_base_breaks_in_still_water():
         # no particle inside a member or below the floor
         xf = np.asarray(state.fluid.x)[np.asarray(state.fluid.mask)]
         assert xf[:, 1].min() > -1e-9
-        conn, xn = np.asarray(fr.conn)[:2], np.asarray(fr.x)
-        for a, b in conn:
-            t = (xn[b, :2] - xn[a, :2]) / np.linalg.norm(xn[b, :2] - xn[a, :2])
-            rel = xf - xn[a, :2]
-            along, across = rel @ t, rel @ np.array([-t[1], t[0]])
-            inside = (along > 0) & (along < np.linalg.norm(xn[b, :2] - xn[a, :2])) & (np.abs(across) < 0.02 - 1e-3)
-            assert not np.any(inside), (k, xf[inside])
+        inside = inside_members(xf, np.asarray(fr.x), np.asarray(fr.conn)[:2], 0.02, 1e-3)
+        assert not np.any(inside), (k, xf[inside])
     fr = state.frame
     assert bool(np.asarray(fr.broken)[0, 0]) and int(np.asarray(fr.conn)[0, 0]) >= 3  # a spare node
     on = np.asarray(state.walls.segment_on)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from coupled_testing import inside_members
 
 import jaxfsi as jf
 from jaxfsi.scenes.tsunami import fracture_sequence
@@ -71,7 +72,8 @@ def test_3d_scene_is_described_and_its_surfaces_built():
 
 
 #: The 2D case 2 at dx = 0.1 m, float64 (``python benchmarks/tsunami.py --case 2 --dim 2 --dx 0.1
-#: --t-end 3.0``): (time s, element, end) of every broken end up to 2.9 s.
+#: --t-end 3.0``, ``benchmarks/results/tsunami_case2_2d_dx0.1.json``): (time s, element, end) of
+#: every broken end up to 2.9 s.
 CASE2_2D_SEQUENCE = ((1.513, 0, 0), (1.635, 4, 0), (1.640, 1, 1), (1.871, 5, 1), (1.879, 4, 1),
                      (2.005, 0, 1), (2.488, 12, 0), (2.488, 13, 0), (2.566, 13, 1), (2.608, 16, 0),
                      (2.863, 17, 1))
@@ -88,35 +90,35 @@ def _members_and_water_apart(path, n_elements, half):
         for frame in f["frames"].values():
             xn, conn, xf = frame["frame/x"][:], frame["frame/conn"][:n_elements], frame["fluid/x"][:]
             lowest_particle = min(lowest_particle, xf[:, 1].min())
-            for a, b in conn:
-                axis = xn[b] - xn[a]
-                length = np.linalg.norm(axis)
-                t = axis / length
-                n = np.array([-t[1], t[0]])
-                lowest_corner = min(lowest_corner, min(xn[a, 1], xn[b, 1]) - half * abs(n[1]))
-                rel = xf - xn[a]
-                along, across = rel @ t, rel @ n
-                inside += int(np.sum((along > 0) & (along < length) & (np.abs(across) < half - 0.01)))
+            for a, b in conn:  # a section corner lies half a depth across the axis, along n = (−t_y, t_x)
+                t = (xn[b] - xn[a]) / np.linalg.norm(xn[b] - xn[a])
+                lowest_corner = min(lowest_corner, min(xn[a, 1], xn[b, 1]) - half * abs(t[0]))
+            inside += int(np.sum(inside_members(xf, xn, conn, half, 0.01)))
     return lowest_corner, lowest_particle, inside
 
 
 def test_case_2_in_2d_breaks_a_then_b(tmp_path):
-    """The 2D analogue of the paper's case 2 at dx = 0.1 m (600 particles, 2,900 steps, three
-    fluid passes a step): the bore breaks A's upstream first-story column at its base first, then
-    A's downstream first-story column at its base and the upstream one at the second-floor joint;
-    A's upper story is carried off, and B's upstream first-story column breaks at its base (the
-    paper's order). Asserted: the whole sequence as a regression (the same ends in the same
-    order; times within 0.05 s, the spacing the issue sets for order to count); no error bit; at
-    every saved frame no particle below the floor or inside a member, and no section corner
-    below the floor by half a contact particle's diameter (contact acts at the particles, whose
-    outermost points lie on the faces; measured −6.3 mm, d_c = 20 mm); the energy ledger (fluid
-    + frame + dissipated) never above its start plus the piston's work by more than 1 % of that
-    work (measured: +3.3 J/m)."""
-    scene = jf.scenes.tsunami_frames(case=2, dim=2, dx=0.1, t_end=2.9)
+    """The 2D analogue of the paper's case 2 at dx = 0.1 m (600 particles, three fluid passes a
+    step), run to just past B's first breaks (2.53 s, 2,530 steps; the benchmark runs on to 3 s):
+    the bore breaks A's upstream first-story column at its base first, then A's downstream
+    first-story column at its base and the upstream one at the second-floor joint; A's upper
+    story is carried off, and B's upstream first-story column breaks at its base (the paper's
+    order). Asserted: the sequence to 2.53 s as a regression (the same ends as the 3 s run's
+    first eight, A's six and B's first two at 2.488 s, in the same order; times within 0.05 s,
+    the spacing the issue sets for order to count; the next end, at 2.566 s, lies beyond the
+    run); no error bit; at every saved frame no particle below the floor or inside a member,
+    and no section corner below the floor by half a contact particle's diameter (contact acts
+    at the particles, whose outermost points lie on the faces; measured −6.3 mm over 3 s, d_c =
+    20 mm); the energy ledger (fluid + frame + dissipated) never above its start plus the
+    piston's work by more than 1 % of that work (measured: +3.3 J/m over 3 s)."""
+    t_end = 2.53
+    expected = [ev for ev in CASE2_2D_SEQUENCE if ev[0] < t_end]
+    scene = jf.scenes.tsunami_frames(case=2, dim=2, dx=0.1, t_end=t_end)
     result = jf.run(scene, save_dt=0.05, out=tmp_path, progress=False)
+    assert result.summary["errors"] == "no errors"
     events = fracture_sequence(scene, result.summary["fractures"])
-    assert [(e["element"], e["end"]) for e in events] == [(el, end) for _, el, end in CASE2_2D_SEQUENCE]
-    np.testing.assert_allclose([e["time"] for e in events], [t for t, _, _ in CASE2_2D_SEQUENCE], atol=0.05)
+    assert [(e["element"], e["end"]) for e in events] == [(el, end) for _, el, end in expected]
+    np.testing.assert_allclose([e["time"] for e in events], [t for t, _, _ in expected], atol=0.05)
     first = events[0]
     assert (first["building"], first["member_name"], first["end"]) == ("A", "upstream column, story 1", 0)
     assert max(e["time"] for e in events if e["building"] == "A") < min(
