@@ -19,6 +19,7 @@ from jaxfsi.frame import spec as fs
 from jaxfsi.frame.build import _mesh
 from jaxfsi.frame.rotations import exp_so3
 from jaxfsi.scene import FluidBlock, FluidSpec, Mesh, Numerics, Scene, WallSpec
+from jaxfsi.sph import kernel
 from jaxfsi.sph.isph import WallLoads
 from jaxfsi.step import step
 from jaxfsi.walls import ierp3d
@@ -492,3 +493,54 @@ def test_saddle_at_a_column_foot_is_nearly_exact():
         assert abs(err) < 1e-9 and moment < 1e-9, (err, moment)
     for err, _ in quad._errors(foot, wet, beside):
         assert abs(err) < 0.02, err
+
+
+def _lattice_kernel_sums(surf, dx, support, probes):
+    """Σ V W / n₀ at each lattice ``probe`` over the fluid sites of the particle lattice (outside
+    the members) within the support and their mirrors in every feature whose nearest point lies
+    within the support (the candidates): eq. (7)'s sum, as the fluid step's density reads it."""
+    topo = MeshTopology(WallSpec(polygons=surf.meshes), dx, support)
+    physics, walls = mesh_walls(topo, candidate_capacity=8, slip=False, dtype=jnp.float64)
+    feats = eqx.filter_jit(ierp3d.features)(physics, walls)
+    reach = int(np.ceil(support / dx))
+    offsets = dx * np.stack(np.meshgrid(*[np.arange(-reach, reach + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    n0 = float(np.sum(kernel.w(np.linalg.norm(offsets, axis=1), support, 3)))
+    sites = probes[:, None] + offsets[None]
+    fluid = ~inside_solids(surf.solids, sites.reshape(-1, 3)).reshape(sites.shape[:2])
+
+    @jax.jit
+    def one(x_i, x_j, wet):
+        def feature(f):
+            feat = jax.tree.map(lambda a: a[f], feats)
+            weight, x_m, *_ = jax.vmap(lambda y: ierp3d.mirror(feat, x_i, y))(x_j)
+            near = jnp.linalg.norm(ierp3d.nearest_point(feat, x_i) - x_i) < support
+            return near * jnp.sum(wet * weight * kernel.w(jnp.linalg.norm(x_m - x_i, axis=1), support, 3))
+
+        own = jnp.sum(wet * kernel.w(jnp.linalg.norm(x_j - x_i, axis=1), support, 3))
+        return own + jnp.sum(jax.vmap(feature)(jnp.arange(feats.kind.shape[0])))
+
+    return np.asarray(jax.vmap(one)(jnp.asarray(probes), jnp.asarray(sites), jnp.asarray(fluid, float))) / n0
+
+
+def test_l_joint_kernel_sums_are_exact_round_its_inner_saddles():
+    """Σ V W / n₀ of every lattice particle within 1.5 supports of a frozen L-joint's block (the
+    submerged L of 8 cm squares, dx = 2 cm, h = 2.6 dx, the faces on the lattice's half-spacing
+    planes). Every edge is 90° or 270° and on the lattice the mirrors map it onto itself, so the
+    sums are exact (1e-9) everywhere: beside the concave inner corner, the 270° edges, the block's
+    convex corners and the two inner saddles at the inner corner's ends (one concave, two convex
+    edges). Before the inner-saddle rule of ``ierp3d`` the four particles nearest each saddle
+    beside the members' sides had −1.10 % (the pairs between the sides of the column and of the
+    beam, whose crossing lies past both convex edges, counted by no face) and 12 others ±6e-5;
+    on the fine lattice of ``test_ierp3d`` −8.3 % at dx/16 from the saddle."""
+    dx = 0.02
+    frame = _frame(((0.08, 0.08, 0.04), (0.08, 0.08, 0.16), (0.22, 0.08, 0.16)), ((0, 1), (1, 2)),
+                   fs.Rectangle(b=0.08, d=0.08), supports=tuple(fs.fixed(n, dim=3) for n in range(3)))
+    surf, nodes, _ = _surfaces(frame)
+    support = 2.6 * dx
+    g = np.stack(np.meshgrid(*[np.arange(-1, 16)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    sites = (g + 0.5) * dx
+    block = np.max(np.abs(sites - nodes[1]), axis=1)  # the block is the cube of half-side 4 cm
+    near = sites[(block < 0.04 + 1.5 * support) & ~inside_solids(surf.solids, sites)]
+    error = np.abs(_lattice_kernel_sums(surf, dx, support, near) - 1.0)
+    assert len(near) > 300
+    assert np.max(error) < 1e-9, (near[np.argmax(error)], np.max(error))
