@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -238,16 +239,24 @@ def _initial_velocity(spec, conn_real, n_real, ndof):
 def initial_state(phys, model, spec, conn, n_real, dtype, gravity) -> FrameState:
     """The frame at rest (or at its initial velocity) in its reference configuration; the initial
     acceleration balances the loads at t = 0 on the lumped masses."""
+    v = _pad(_initial_velocity(spec, conn, n_real, phys.ndof), phys.n_nodes, 0.0)
+    return _rest_state(phys, model, jnp.asarray(conn), jnp.asarray(v, dtype), jnp.asarray(gravity, dtype))
+
+
+@eqx.filter_jit
+def _rest_state(phys, model, conn, v, gravity) -> FrameState:
+    """``initial_state``'s arrays from the user nodes' velocities ``v`` (m/s, rad/s), as one
+    compiled program: dispatched operation by operation, each of its few dozen operations was
+    compiled on its own, most of a small frame's build time."""
     from .assembly import lumped_mass
     from .loads import applied_loads
 
     nn, ndof, dim, n_el = phys.n_nodes, phys.ndof, phys.dim, phys.n_elements
+    dtype = model.X0.dtype
     ns = 3 if dim == 2 else 6
     zeros = lambda *s: jnp.zeros(s, dtype)  # noqa: E731
     rot = zeros(nn) if dim == 2 else jnp.tile(jnp.eye(3, dtype=dtype), (nn, 1, 1))
-    v = jnp.asarray(_pad(_initial_velocity(spec, conn, n_real, ndof), nn, 0.0), dtype)
     v = jnp.where(model.fixed, 0.0, v)
-    conn = jnp.asarray(conn)
     mass = lumped_mass(phys, model, conn)
     f0, _ = applied_loads(phys, model, mass, t=jnp.asarray(0.0, dtype), gravity=gravity)
     a = zeros(nn, ndof)
