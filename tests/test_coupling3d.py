@@ -495,6 +495,34 @@ def test_saddle_at_a_column_foot_is_nearly_exact():
         assert abs(err) < 0.02, err
 
 
+def test_inner_saddle_is_exact_on_the_fine_lattice():
+    """Σ V W of fluid and mirrors near an inner saddle, on the fine lattice of ``test_ierp3d``:
+    the end of an L's inner corner at the origin, the column x, y < 0 below z = 0, the beam
+    x > 0, y < 0 above it, the block x, y < 0 above it (one concave edge along y, convex edges
+    along −z and +x, the side plane y = 0). Probes at 0.5 and 4.5 fine spacings from the
+    vertex in every fluid octant (where the errors were largest), with the members' rings (collinear joints of the convex edges)
+    4 and 6 fine spacings from the saddle: exact (1e-9) in the sum and its first moment. Before
+    the inner-saddle rule −8.3 % beside the column and the beam and +3.3 % beside the block and in
+    the wedge at 0.5 fine spacings."""
+    import test_ierp3d as quad
+
+    r, o, f = quad.R, (0.0, 0.0, 0.0), quad.F
+    zs, xs = -4 * f, 6 * f
+    faces = []
+    for z0, z1 in ((-r, zs), (zs, 0.0)):
+        faces += [(((0, -r, z0), (0, 0, z0), (0, 0, z1), (0, -r, z1)), (1, 0, 0)),
+                  (((-r, 0, z0), (0, 0, z0), (0, 0, z1), (-r, 0, z1)), (0, 1, 0))]
+    for x0, x1 in ((0.0, xs), (xs, r)):
+        faces += [(((x0, -r, 0), (x0, 0, 0), (x1, 0, 0), (x1, -r, 0)), (0, 0, -1)),
+                  (((x0, 0, 0), (x1, 0, 0), (x1, 0, r), (x0, 0, r)), (0, 1, 0))]
+    faces.append((((-r, 0, 0), o, (0, 0, r), (-r, 0, r)), (0, 1, 0)))
+    wet = lambda p: ~((p[:, 1] < 0) & ((p[:, 0] < 0) | (p[:, 2] > 0)))  # noqa: E731
+    probes = [tuple(s * k * f for s in signs) for k in (0.5, 4.5)
+              for signs in ((-1, 1, -1), (-1, 1, 1), (1, 1, 1), (1, 1, -1), (1, -1, -1))]
+    for err, moment in quad._errors(quad._mesh(faces), wet, probes):
+        assert abs(err) < 1e-9 and moment < 1e-9, (err, moment)
+
+
 def _lattice_kernel_sums(surf, dx, support, probes):
     """Σ V W / n₀ at each lattice ``probe`` over the fluid sites of the particle lattice (outside
     the members) within the support and their mirrors in every feature whose nearest point lies

@@ -25,6 +25,12 @@ of i itself. The features of a mesh and their mirrors:
   Saddle (concave and convex edges, a column's foot on the floor): point reflection for pairs
   whose particles both lie in every convex edge's wedge, the region whose image (under the
   column) no face or concave edge reaches; concave edges clip each particle at a saddle end.
+  An inner saddle (one concave edge between faces A and B, two convex edges: the ends of an L
+  joint's inner corner) also changes the faces of the third plane C near it: they take every
+  pair of particles each behind A or behind B (the octants beside the two members, whose images
+  in C fill the joint), the faces along its first convex edge run on past that edge into C's
+  open quadrant, and the convex edges' collinear chains keep each particle on their side of the
+  saddle; there the regions tile the kernel and the sum is exact (:func:`_inner_saddle_sides`).
 """
 
 from __future__ import annotations
