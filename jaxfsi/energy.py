@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 
 from .state import Energy
@@ -16,8 +17,9 @@ def fluid_energies(physics, model, fluid):
     return kinetic, potential
 
 
+@eqx.filter_jit
 def initial(physics, model, fluid) -> Energy:
-    """The ledger at t = 0."""
+    """The ledger at t = 0 (compiled: at build time its operations would each compile alone)."""
     kinetic, potential = fluid_energies(physics, model, fluid)
     zero = jnp.zeros_like(kinetic)
     return Energy(kinetic=kinetic, potential=potential, initial=kinetic + potential,
