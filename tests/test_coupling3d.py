@@ -500,7 +500,8 @@ def test_inner_saddle_is_exact_on_the_fine_lattice():
     the end of an L's inner corner at the origin, the column x, y < 0 below z = 0, the beam
     x > 0, y < 0 above it, the block x, y < 0 above it (one concave edge along y, convex edges
     along −z and +x, the side plane y = 0). Probes at 0.5 and 4.5 fine spacings from the
-    vertex in every fluid octant (where the errors were largest), with the members' rings (collinear joints of the convex edges)
+    vertex in every fluid octant (where the errors were largest), with the members' rings
+    (collinear joints of the convex edges)
     4 and 6 fine spacings from the saddle: exact (1e-9) in the sum and its first moment. Before
     the inner-saddle rule −8.3 % beside the column and the beam and +3.3 % beside the block and in
     the wedge at 0.5 fine spacings."""
@@ -531,7 +532,8 @@ def _lattice_kernel_sums(surf, dx, support, probes):
     physics, walls = mesh_walls(topo, candidate_capacity=8, slip=False, dtype=jnp.float64)
     feats = eqx.filter_jit(ierp3d.features)(physics, walls)
     reach = int(np.ceil(support / dx))
-    offsets = dx * np.stack(np.meshgrid(*[np.arange(-reach, reach + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    steps = np.arange(-reach, reach + 1)
+    offsets = dx * np.stack(np.meshgrid(steps, steps, steps, indexing="ij"), -1).reshape(-1, 3)
     n0 = float(np.sum(kernel.w(np.linalg.norm(offsets, axis=1), support, 3)))
     sites = probes[:, None] + offsets[None]
     fluid = ~inside_solids(surf.solids, sites.reshape(-1, 3)).reshape(sites.shape[:2])
