@@ -89,6 +89,7 @@ def main():
                          if k.startswith("base_shear_")},
         peak_bore={k[len("bore_"):]: float(np.max(v)) for k, v in series.items() if k.startswith("bore_")},
         energy_excess_max=float(np.max(series["energy_excess"])) if "energy_excess" in series else None,
+        piston_work=float(result.state.energy.wall_work),
         fluid_past_last_max=int(np.max(series["fluid_past_last"])),
         peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         machine=dict(platform=platform.platform(), processor=platform.processor(),
