@@ -4,9 +4,8 @@ make it up.
 For each case, in its own process (so that its peak memory is its own):
 
 * the baseline: peak RSS after importing jaxfsi and starting the backend;
-* the peak RSS after ``jf.build``, after compiling ``--steps`` steps and after running them, above
-  the baseline, and per particle (the compiler's own peak is a cost that does not grow with the
-  particles);
+* the peak RSS after ``jf.build`` and after compiling and running ``--steps`` steps, both above
+  the baseline, and per particle;
 * XLA's own account of the compiled step (``memory_analysis``: its temporary buffers, arguments
   and outputs);
 * the largest arrays of one traced step, each with its bytes per particle and the named scope it
@@ -15,7 +14,7 @@ For each case, in its own process (so that its peak memory is its own):
 
     python benchmarks/memory_3d.py                          # 3D dam break, 34 across L (39k particles)
     python benchmarks/memory_3d.py --across 22,34
-    python benchmarks/memory_3d.py --tsunami 0.1 --h-over-dx 2.3 --steps 0  # the 3D tsunami channel: build only
+    python benchmarks/memory_3d.py --tsunami 0.1 --steps 0  # the 3D tsunami channel: build only
 
 Writes ``benchmarks/results/memory_3d.json`` (``--out`` to change) and prints a summary.
 """
@@ -42,12 +41,12 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def scene_for(case: str, value: float, h_over_dx: float | None = None):
+def scene_for(case: str, value: float):
     import jaxfsi as jf
 
     if case == "dam":
         return jf.scenes.dam_break(dim=3, width=0.4, dx=0.4 / int(value))
-    return jf.scenes.tsunami_frames(case=2, dim=3, dx=value, h_over_dx=h_over_dx)
+    return jf.scenes.tsunami_frames(case=2, dim=3, dx=value)
 
 
 def _scope(name_stack: str) -> str:
@@ -113,7 +112,7 @@ def state_bytes(state, n: int) -> dict:
     return out
 
 
-def measure(case: str, value: float, steps: int, top: int, h_over_dx: float | None = None) -> dict:
+def measure(case: str, value: float, steps: int, top: int) -> dict:
     """One case in this process (see the module docstring)."""
     import jax
     import jax.numpy as jnp
@@ -123,7 +122,7 @@ def measure(case: str, value: float, steps: int, top: int, h_over_dx: float | No
 
     jnp.zeros(1).block_until_ready()
     base = peak_rss_mib()
-    scene = scene_for(case, value, h_over_dx)
+    scene = scene_for(case, value)
     t0 = time.perf_counter()
     physics, model, state = jf.build(scene)
     build_s = time.perf_counter() - t0
@@ -140,10 +139,9 @@ def measure(case: str, value: float, steps: int, top: int, h_over_dx: float | No
         arrays, by_scope = largest_arrays(physics, model, state, n, top)
         compiled = jax.jit(lambda s: jf.simulate(physics, model, s, steps)).lower(state).compile()
         xla = compiled.memory_analysis()
-        after_compile = peak_rss_mib()
         out = jax.block_until_ready(compiled(state))
         stepped = peak_rss_mib()
-        row.update(compile_peak_above_mib=after_compile - base, step_peak_above_mib=stepped - base,
+        row.update(step_peak_above_mib=stepped - base,
                    step_kb_per_particle=(stepped - base) * 2**20 / n / 1e3,
                    xla_temp_kb_per_particle=xla.temp_size_in_bytes / n / 1e3,
                    xla_argument_kb_per_particle=xla.argument_size_in_bytes / n / 1e3,
@@ -152,10 +150,8 @@ def measure(case: str, value: float, steps: int, top: int, h_over_dx: float | No
     return row
 
 
-def in_subprocess(case: str, value: float, steps: int, top: int, h_over_dx: float | None) -> dict:
+def in_subprocess(case: str, value: float, steps: int, top: int) -> dict:
     cmd = [sys.executable, __file__, "--one", case, str(value), "--steps", str(steps), "--top", str(top)]
-    if h_over_dx is not None:
-        cmd += ["--h-over-dx", str(h_over_dx)]
     done = subprocess.run(cmd, check=True, capture_output=True, text=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -164,21 +160,19 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--across", default="34", help="3D dam breaks: particles across L, comma-separated")
     p.add_argument("--tsunami", type=float, default=None, help="the 3D tsunami channel at this dx (m) instead")
-    p.add_argument("--h-over-dx", type=float, default=None,
-                   help="the tsunami's kernel support over dx (its members must be wider than the support)")
     p.add_argument("--steps", type=int, default=2, help="steps compiled and run (0: build only)")
     p.add_argument("--top", type=int, default=12, help="largest arrays listed")
     p.add_argument("--out", default=str(RESULTS / "memory_3d.json"))
     p.add_argument("--one", nargs=2, default=None, help=argparse.SUPPRESS)  # child: one case, JSON out
     args = p.parse_args(argv)
     if args.one is not None:
-        print(json.dumps(measure(args.one[0], float(args.one[1]), args.steps, args.top, args.h_over_dx)))
+        print(json.dumps(measure(args.one[0], float(args.one[1]), args.steps, args.top)))
         return
     cases = ([("tsunami", args.tsunami)] if args.tsunami is not None
              else [("dam", int(a)) for a in args.across.split(",")])
     rows = []
     for case, value in cases:
-        r = in_subprocess(case, value, args.steps, args.top, args.h_over_dx)
+        r = in_subprocess(case, value, args.steps, args.top)
         rows.append(r)
         line = (f"{case} {value}: {r['particles']} particles, build peak +{r['build_peak_above_mib']:.0f} MiB "
                 f"({r['build_kb_per_particle']:.1f} kB/particle)")
