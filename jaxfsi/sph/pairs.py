@@ -14,19 +14,6 @@ from jaxtyping import Array, Bool, Float, Int
 from ..walls import ierp
 from . import kernel
 
-#: Bytes of temporaries a blocked evaluation (:func:`in_blocks`) may hold at once.
-BLOCK_BYTES = 2**27
-
-
-def in_blocks(fn, xs, row_bytes: int):
-    """``fn`` over the leading axis of the pytree ``xs``, vectorised over as many rows at a time as
-    keep their temporaries (``row_bytes`` each) within BLOCK_BYTES; the results stacked as
-    ``jax.vmap(fn)(xs)`` would stack them. The step's largest temporaries — the neighbour list's
-    candidates, the wall candidates, the 3D mirrors' cuts — then cost a block, not every row."""
-    n = jax.tree.leaves(xs)[0].shape[0]
-    block = max(1, min(n, BLOCK_BYTES // max(int(row_bytes), 1)))
-    return jax.lax.map(fn, xs, batch_size=block)
-
 
 class FluidPairs(eqx.Module):
     """Fluid–fluid neighbour slots of each particle.
@@ -224,36 +211,35 @@ def wall_pairs(x, v, mask, fluid: FluidPairs, feats, links: WallLinks, support: 
                gravity, dt):
     """Mirrored pair weights for every (link, neighbour or self) triple, and the wall part of
     each particle's kernel sum; ``links`` come from :func:`wall_links`, ``v`` (m/s) and ``dt``
-    (s) enter the ghosts' pressure head (see :class:`WallPairs`).
-
-    The links are evaluated a block at a time (:func:`in_blocks`): a 3D mirror holds every cut of
-    its feature for every partner, (links, K+1, cuts) values that would otherwise be the step's
-    largest array."""
+    (s) enter the ghosts' pressure head (see :class:`WallPairs`)."""
     n, dim = x.shape
     n_feat = feats.kind.shape[0]
     real = links.particle < n
     i = jnp.clip(links.particle, 0, n - 1)
     j = jnp.concatenate([fluid.j[i], i[:, None]], axis=1)
     ok = jnp.concatenate([fluid.ok[i], mask[i][:, None]], axis=1) & real[:, None]
-    feature = jnp.clip(links.feature, 0, n_feat - 1)
+    feat_rows = jax.tree.map(lambda a: a[jnp.clip(links.feature, 0, n_feat - 1)], feats)
 
-    def per_link(args):
-        i_l, j_l, ok_l, f_l = args
-        feat = jax.tree.map(lambda a: a[f_l], feats)
-        x_i, v_i, x_js = x[i_l], v[i_l], x[j_l]
+    def per_link(x_i, v_i, x_js, feat, ok_l):
         weight, x_m, v_wall, a_wall, normal = jax.vmap(lambda x_j: ierp.mirror(feat, x_i, x_j))(x_js)
         weight = weight * ok_l
         off = x_m - x_js
         carried = v_wall - a_wall * dt  # what fluid moving with the wall brings into the step
         approach = jnp.maximum(jnp.sum((v_i - carried) * off, axis=-1), 0.0)
         head = jnp.sum((gravity - a_wall) * off, axis=-1) + approach / dt
-        w, gw, lap = _kernel_terms(x_i - x_m, support, dim, volume)
-        return (weight, gw * weight[:, None], lap * weight, v_wall, normal,
-                head * (weight != 0.0), ierp.nearest_point(feat, x_i), jnp.sum(w * weight))
+        return weight, x_m, v_wall, normal, head, ierp.nearest_point(feat, x_i)
 
-    row_bytes = j.shape[1] * sum(a[0].size * a.dtype.itemsize for a in jax.tree.leaves(feats))
-    weight, gw, lap, v_wall, normal, head, contact, wsum = in_blocks(
-        per_link, (i, j, ok, feature), row_bytes)
-    pairs = WallPairs(links=links, j=j, weight=weight, gw=gw, lap=lap, v_wall=v_wall,
-                      normal=normal, head=head, contact=contact)
-    return pairs, pairs.to_particles(wsum, n)
+    weight, x_m, v_wall, normal, head, contact = jax.vmap(per_link)(x[i], v[i], x[j], feat_rows, ok)
+    w, gw, lap = _kernel_terms(x[i][:, None, :] - x_m, support, dim, volume)
+    pairs = WallPairs(
+        links=links,
+        j=j,
+        weight=weight,
+        gw=gw * weight[..., None],
+        lap=lap * weight,
+        v_wall=v_wall,
+        normal=normal,
+        head=head * (weight != 0.0),
+        contact=contact,
+    )
+    return pairs, pairs.to_particles(jnp.sum(w * weight, axis=1), n)

@@ -30,11 +30,10 @@ class FluidStep(eqx.Module):
 
 
 def update_neighbours(physics, state):
-    """Stage 1: refresh the cell list over particles and wall anchors."""
-    with jax.named_scope("neighbours"):
-        anchors = None if physics.walls is None else ierp.anchor_positions(state.walls)
-        pts = neighbours.list_positions(physics.fluid, state.fluid.x, anchors)
-        nbrs = state.nbrs.update(pts)
+    """Stage 1: refresh the jax-md list over particles and wall anchors."""
+    anchors = None if physics.walls is None else ierp.anchor_positions(state.walls)
+    pts = neighbours.list_positions(physics.fluid, state.fluid.x, anchors)
+    nbrs = state.nbrs.update(pts)
     return nbrs, flag(nbrs.did_buffer_overflow, ErrorBit.NEIGHBOUR_OVERFLOW)
 
 
@@ -63,9 +62,8 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     dt = model.dt.astype(dtype)
     n = fp_static.n_particles
     idx = nbrs.idx[:n]
-    with jax.named_scope("support_neighbours"):
-        inside, too_many = support_neighbours(fl.x, fl.mask, idx, fp_static.support,
-                                              min(fp_static.ppe_slots, idx.shape[1]))
+    inside, too_many = support_neighbours(fl.x, fl.mask, idx, fp_static.support,
+                                          min(fp_static.ppe_slots, idx.shape[1]))
     errors = flag(too_many, ErrorBit.PPE_SLOTS_OVERFLOW)
 
     wp = None
@@ -74,66 +72,59 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
         slip = physics.walls.slip
         n_feat = physics.walls.n_features
         feats = ierp.features(physics.walls, state.walls)
-        with jax.named_scope("wall_candidates"):
-            rows, cand, links, bits = near_wall_links(
-                idx, nbrs.idx.shape[0], fl.mask, state.walls.anchor_features, n_feat,
-                n_rows=fp_static.wall_rows, n_slots=physics.walls.candidate_capacity,
-                n_links=fp_static.wall_links,
-            )
+        rows, cand, links, bits = near_wall_links(
+            idx, nbrs.idx.shape[0], fl.mask, state.walls.anchor_features, n_feat,
+            n_rows=fp_static.wall_rows, n_slots=physics.walls.candidate_capacity,
+            n_links=fp_static.wall_links,
+        )
         errors = errors | bits
         if physics.walls.thin:
             inside = cut_across_walls(fl.x, inside, rows, cand, feats)
-    with jax.named_scope("fluid_pairs"):
-        fp, wsum = fluid_pairs(fl.x, fl.mask, inside, fp_static.support, fm.volume.astype(dtype))
+    fp, wsum = fluid_pairs(fl.x, fl.mask, inside, fp_static.support, fm.volume.astype(dtype))
     if physics.walls is not None:
-        with jax.named_scope("wall_pairs"):
-            wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, links, fp_static.support,
-                                       fm.volume.astype(dtype), model.gravity.astype(dtype), dt)
+        wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, links, fp_static.support,
+                                   fm.volume.astype(dtype), model.gravity.astype(dtype), dt)
         wsum = wsum + wsum_wall
 
     density = fm.density.astype(dtype)
     surface = (wsum < fm.surface_threshold * fm.n0) | ~fl.mask
 
     # Predictor: viscosity and gravity.
-    with jax.named_scope("predictor"):
-        accel = jnp.broadcast_to(model.gravity.astype(dtype), fl.v.shape)
-        visc_triple = None
-        if fp_static.viscous:
-            lap_v, visc_lap_triple = isph.laplacian_vector(fl.v, fp, wp, slip)
-            nu = fm.viscosity.astype(dtype)
-            accel = accel + nu * lap_v
-            visc_triple = None if visc_lap_triple is None else nu * visc_lap_triple
-        v_star = jnp.where(fl.mask[:, None], fl.v + dt * accel, 0.0)
+    accel = jnp.broadcast_to(model.gravity.astype(dtype), fl.v.shape)
+    visc_triple = None
+    if fp_static.viscous:
+        lap_v, visc_lap_triple = isph.laplacian_vector(fl.v, fp, wp, slip)
+        nu = fm.viscosity.astype(dtype)
+        accel = accel + nu * lap_v
+        visc_triple = None if visc_lap_triple is None else nu * visc_lap_triple
+    v_star = jnp.where(fl.mask[:, None], fl.v + dt * accel, 0.0)
 
     # Pressure Poisson equation (6).
-    with jax.named_scope("ppe_assembly"):
-        div = isph.divergence(v_star, fp, wp)
-        relax = isph.relaxation_source(wsum / fm.n0, surface, density, fm.relaxation,
-                                       fm.relaxation_step.astype(dtype), dt)
-        rhs = density / dt * div + relax
-        if wp is not None:
-            rhs = rhs - isph.neumann_source(wp, density, n)
-        coef = isph.ppe_coefficients(fp, wp)
-        present = jnp.sum(coef, axis=1)
-        if wp is not None:
-            present = present + wp.to_particles(wp.lap[:, -1], n)  # own ghosts
-        deficit = jnp.maximum(fm.laplacian_full - present, 0.0).astype(jnp.float64)
-    with jax.named_scope("cg"):
-        p64, iterations, residual = isph.solve_pressure(
-            rhs, coef, fp.j, deficit, ~fl.mask, fl.p, fl.x, tol=fm.cg_tol,
-            maxiter=fp_static.cg_maxiter, n_coarse=fp_static.cg_coarse,
-        )
+    div = isph.divergence(v_star, fp, wp)
+    relax = isph.relaxation_source(wsum / fm.n0, surface, density, fm.relaxation,
+                                   fm.relaxation_step.astype(dtype), dt)
+    rhs = density / dt * div + relax
+    if wp is not None:
+        rhs = rhs - isph.neumann_source(wp, density, n)
+    coef = isph.ppe_coefficients(fp, wp)
+    present = jnp.sum(coef, axis=1)
+    if wp is not None:
+        present = present + wp.to_particles(wp.lap[:, -1], n)  # own ghosts
+    deficit = jnp.maximum(fm.laplacian_full - present, 0.0).astype(jnp.float64)
+    p64, iterations, residual = isph.solve_pressure(
+        rhs, coef, fp.j, deficit, ~fl.mask, fl.p, fl.x, tol=fm.cg_tol,
+        maxiter=fp_static.cg_maxiter, n_coarse=fp_static.cg_coarse,
+    )
     errors = errors | flag(residual > fm.cg_tol, ErrorBit.CG_NOT_CONVERGED)
     p = p64.astype(dtype)
 
     # Projection and position update.
-    with jax.named_scope("projection"):
-        a_p, p_triple = isph.pressure_acceleration(p, density, fp, wp)
-        v_new = jnp.where(fl.mask[:, None], v_star + dt * a_p, 0.0)
-        if wp is not None:
-            v_new, guard = isph.impermeability(fl.x, v_new, dt, feats, rows, cand,
-                                               fm.clearance.astype(dtype))
-        x_new = fl.x + dt * v_new
+    a_p, p_triple = isph.pressure_acceleration(p, density, fp, wp)
+    v_new = jnp.where(fl.mask[:, None], v_star + dt * a_p, 0.0)
+    if wp is not None:
+        v_new, guard = isph.impermeability(fl.x, v_new, dt, feats, rows, cand,
+                                           fm.clearance.astype(dtype))
+    x_new = fl.x + dt * v_new
 
     loads = None
     if wp is not None:
