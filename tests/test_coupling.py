@@ -317,6 +317,22 @@ def test_soft_column_is_stable_with_coupling_iterations():
     assert 0.7 < np.mean(ratio) < 1.3
 
 
+def test_coupling_iterations_run_in_float32():
+    """The passes' Aitken relaxation in a float32 run (state and operators in float32) while a
+    member is dry: there is no load, and the guard of the relaxation's 0/0 must be float32's
+    smallest normal number (a guard of 1e-300 rounds to 0 in float32: the frame went NaN at the
+    first step). The falling beam below, three passes per step, for the 0.1 s before it reaches
+    the water: no error bit, and it falls at g within 1e-3 (float32's Newton tolerance, 1e-5 of
+    each step's increment, over its 39 steps; measured 3.6e-4)."""
+    scene = jf.scenes.falling_beam(dx=0.02, depth=0.2, tank_width=0.6, length=0.2, thickness=0.1,
+                                   drop_height=0.1, t_end=0.1, dtype="float32")
+    result = jf.run(scene, save_dt=0.02, progress=False)
+    assert int(result.state.errors) == 0, jf.errors.describe(int(result.state.errors))
+    assert result.state.frame.x.dtype == np.float32
+    t = result.series["t"]
+    np.testing.assert_allclose(result.series["velocity"], -G * t, rtol=1e-3, atol=1e-6)
+
+
 def test_bore_loads_a_portal_frame():
     """The piston bore runs onto a timber portal standing on the dry bed (one pass per step): no
     error; once the bore arrives the frame is pushed downstream and drifts the way it is pushed;

@@ -42,7 +42,7 @@ def member_depth(model):
     frame = model.frame
     mass = frame.rho * frame.A * frame.L0 * frame.mask
     width = model.coupling.width.astype(mass.dtype)
-    return jnp.sum(mass * width) / jnp.maximum(jnp.sum(jnp.where(width > 0, mass, 0.0)), 1e-300)
+    return jnp.sum(mass * width) / jnp.maximum(jnp.sum(jnp.where(width > 0, mass, 0.0)), jnp.finfo(mass.dtype).tiny)
 
 
 def system_energy(physics, model, state):

@@ -51,6 +51,7 @@ def fluid_and_frame(physics, model, state, nbrs, fluid_step, frame_steps):
     n_iter = physics.coupling.iterations
     if n_iter == 1:
         return out, frame, load, bits, jnp.zeros((), load.dtype)
+    tiny = jnp.finfo(load.dtype).tiny  # guards 0/0 before any load; 1e-300 is 0 in float32
 
     def body(k, carry):
         _, relaxed, previous, omega, frame, bits, _ = carry
@@ -58,11 +59,11 @@ def fluid_and_frame(physics, model, state, nbrs, fluid_step, frame_steps):
         out = fluid_step(physics, model, moved, nbrs)
         residual = (frame_load(physics, model, moved, out.loads) - relaxed).reshape(-1)
         change = residual - previous
-        aitken = -omega * jnp.vdot(previous, change) / jnp.maximum(jnp.vdot(change, change), 1e-300)
+        aitken = -omega * jnp.vdot(previous, change) / jnp.maximum(jnp.vdot(change, change), tiny)
         omega = jnp.where(k == 1, model.coupling.relaxation.astype(load.dtype), aitken)
         relaxed = relaxed + omega * residual.reshape(relaxed.shape)
         frame, bit = frame_steps(physics, model, state, relaxed)
-        size = jnp.maximum(jnp.linalg.norm(relaxed), 1e-300)
+        size = jnp.maximum(jnp.linalg.norm(relaxed), tiny)
         return out, relaxed, residual, omega, frame, bits | bit, jnp.linalg.norm(residual) / size
 
     zero = jnp.zeros(load.size, load.dtype)
