@@ -7,6 +7,7 @@ initial state are traced)."""
 import dataclasses
 import math
 
+import equinox as eqx
 import jax
 import numpy as np
 import pytest
@@ -404,13 +405,17 @@ def test_simultaneous_compact_solve_equals_the_whole(monkeypatch):
     # the step's operator solved by the frame's LU and by its matrix-free Krylov method alike
     from jaxfsi.frame.assembly import internal_forces, section_constants, section_matrices
 
+    @eqx.filter_jit  # dispatched op by op, the pile's element blocks compiled for minutes
+    def element_blocks(ph, mo, st):
+        d_m = section_matrices(ph, st, *section_constants(ph, mo))
+        return internal_forces(ph, mo, st, d_m, jnp.zeros((ph.n_nodes, ph.ndof)))[1]
+
     pile = sf.beam_pile()
-    solved, c = [], None
+    solved, c, k0 = [], None, None
     for solver in ("dense", "matrix_free"):
         frame = dataclasses.replace(pile.frame, linear_solver=solver)
         ph, mo, st = build_frame(frame, dim=2, dtype="float64", dt=pile.dt, gravity=pile.gravity)
-        d_m = section_matrices(ph, st, *section_constants(ph, mo))
-        k0 = internal_forces(ph, mo, st, d_m, jnp.zeros((ph.n_nodes, ph.ndof)))[1]
+        k0 = element_blocks(ph, mo, st) if k0 is None else k0  # the solver does not change the blocks
         c = jnp.asarray(rng.normal(size=(ph.n_nodes * ph.ndof, 3))) if c is None else c
         x, ok = jax.jit(lambda c: simultaneous.step_solver(ph, mo, st.conn, k0, pile.dt)(c))(c)
         solved.append(np.asarray(x))
