@@ -59,7 +59,7 @@ class Tangent(eqx.Module):
         return j.at[idx[:, :, None], idx[:, None, :]].add(self.element)
 
 
-def _equilibrated_solve(a, b):
+def equilibrated_solve(a, b):
     """Solve a x = b after symmetric Jacobi scaling: axial (EA/L) and bending (EI/L³) stiffnesses
     and rotational DOFs differ by many orders, and the unscaled LU loses that many digits."""
     d = jnp.abs(jnp.diagonal(a))
@@ -74,7 +74,7 @@ def dense_bordered(tangent: Tangent, gf, pf, free, c, dc_ddelta, dc_dlam):
     jac = jnp.where(free[:, None] & free[None, :], tangent.dense(), jnp.eye(n, dtype=gf.dtype))
     top = jnp.concatenate([jac, pf[:, None]], 1)
     bottom = jnp.concatenate([dc_ddelta, dc_dlam[None]])[None]
-    step = _equilibrated_solve(jnp.concatenate([top, bottom], 0), -jnp.concatenate([gf, c[None]]))
+    step = equilibrated_solve(jnp.concatenate([top, bottom], 0), -jnp.concatenate([gf, c[None]]))
     return step[:n], step[n], jnp.bool_(True), jnp.int32(0)
 
 

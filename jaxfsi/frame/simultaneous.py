@@ -37,7 +37,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .assembly import lumped_mass
 from .contact import _safe_norm
-from .linear import Tangent, _equilibrated_solve, krylov_solve
+from .linear import Tangent, equilibrated_solve, krylov_solve
 
 SWEEPS = 30  # Gauss–Seidel sweeps over the contact sets per step
 ACTIVE = 64  # sets with an impulse solved in a compact system (more: the full set of slots)
@@ -66,7 +66,7 @@ def step_solver(fphys, fmodel, conn, k_e, dt):
     a = jnp.where(both, operator.dense(), jnp.eye(n, dtype=k_e.dtype))
 
     def solve(c):
-        x = jax.vmap(lambda col: _equilibrated_solve(a, col), 1, 1)(jnp.where(free[:, None], c, 0.0))  # one LU
+        x = jax.vmap(lambda col: equilibrated_solve(a, col), 1, 1)(jnp.where(free[:, None], c, 0.0))  # one LU
         return jnp.where(free[:, None], x, 0.0), jnp.bool_(True)
     return solve
 
