@@ -44,7 +44,8 @@ _STAGE_OF = {
     ErrorBit.FRACTURE_SLOTS_EXHAUSTED: "fracture (no spare node slots)",
     ErrorBit.CONTACT_OVERFLOW: "contact candidate list",
     ErrorBit.WALL_ROWS_OVERFLOW: "neighbour update (more near-wall particles than wall-pair rows)",
-    ErrorBit.PPE_SLOTS_OVERFLOW: "PPE assembly (more neighbours in a particle's support than slots)",
+    ErrorBit.PPE_SLOTS_OVERFLOW: ("PPE assembly (more neighbours in a particle's support than slots, or in 3D more "
+                                  "mirrored neighbours in it than two thirds of them)"),
     ErrorBit.WALL_LINKS_OVERFLOW: "neighbour update (more particle-feature links than wall-pair rows)",
     ErrorBit.CONTACT_TUNNELLING: ("frame contact (a contact particle would travel more than half its diameter in "
                                   "one step and could pass through a wall or member unseen: reduce dt, or enlarge "

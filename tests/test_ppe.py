@@ -29,7 +29,7 @@ def _operator():
                                               physics.walls.n_features, n_rows=n, n_slots=8,
                                               n_links=8 * n)
     assert int(bits) == 0
-    wp, _ = wall_pairs(x, state.fluid.v, state.fluid.mask, fp, feats, links,
+    wp, _, _ = wall_pairs(x, state.fluid.v, state.fluid.mask, fp, feats, links,
                        physics.fluid.support, model.fluid.volume, model.gravity, model.dt)
     coef = isph.ppe_coefficients(fp, wp)
     return coef, fp.j, n, x

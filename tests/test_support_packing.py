@@ -20,7 +20,7 @@ import numpy as np
 import jaxfsi as jf
 from jaxfsi.scene import FluidBlock, FluidSpec, Polyline, Scene, WallSpec
 from jaxfsi.sph import isph, stage
-from jaxfsi.sph.pairs import fluid_pairs, support_neighbours, wall_pairs
+from jaxfsi.sph.pairs import _ghosts_in_support, fluid_pairs, mirror_slots, support_neighbours, wall_pairs
 from jaxfsi.walls import ierp
 
 G = 9.81
@@ -41,11 +41,13 @@ def _step_tank():
 
 
 @eqx.filter_jit
-def _operators(physics, model, state, x, list_idx, idx):
+def _operators(physics, model, state, x, list_idx, idx, ghost_slots=None):
     """Kernel sums, the PPE weights as a dense matrix, and the divergence, Laplacian and pressure
     gradient of fixed random fields, all built from the neighbour rows ``idx``, with the wall
-    links from the full list ``list_idx`` (particles and anchors); and the wall candidates'
-    overflow bits. One compiled program (op-by-op dispatch compiled each operation apart)."""
+    links from the full list ``list_idx`` (particles and anchors) and each link's ghosts packed
+    into ``ghost_slots`` (None: every slot); and the wall candidates' overflow bits, with the
+    ghosts' overflow as bit 30. One compiled program (op-by-op dispatch compiled each operation
+    apart)."""
     n = physics.fluid.n_particles
     fl = state.fluid
     fp, wsum = fluid_pairs(x, fl.mask, idx, physics.fluid.support, model.fluid.volume)
@@ -55,8 +57,8 @@ def _operators(physics, model, state, x, list_idx, idx):
         physics.walls.n_features, n_rows=n, n_slots=CANDIDATES, n_links=CANDIDATES * n)
     u = jax.random.normal(jax.random.PRNGKey(2), x.shape, x.dtype)
     p = 1e3 * jax.random.normal(jax.random.PRNGKey(3), (n,), x.dtype)
-    wp, wsum_wall = wall_pairs(x, u, fl.mask, fp, feats, links, physics.fluid.support,
-                               model.fluid.volume, model.gravity, model.dt)
+    wp, wsum_wall, too_many = wall_pairs(x, u, fl.mask, fp, feats, links, physics.fluid.support,
+                                         model.fluid.volume, model.gravity, model.dt, ghost_slots)
     coef = isph.ppe_coefficients(fp, wp)
     rows = jnp.broadcast_to(jnp.arange(n)[:, None], coef.shape)
     dense = jnp.zeros((n, n), coef.dtype).at[rows, fp.j].add(coef)
@@ -67,7 +69,7 @@ def _operators(physics, model, state, x, list_idx, idx):
         "Laplacian": isph.laplacian_vector(u, fp, wp, False)[0],
         "pressure gradient": isph.pressure_acceleration(p, 1000.0, fp, wp)[0],
         "Neumann source": isph.neumann_source(wp, 1000.0, n),
-    }, bits
+    }, bits | jnp.where(too_many, jnp.int32(1 << 30), jnp.int32(0))
 
 
 def _box():
@@ -95,8 +97,9 @@ def test_ppe_weights_are_symmetric_at_convex_and_concave_corners():
 
 
 def _packing_deviations(physics, model, state, x, nbrs):
-    """Largest deviation of each operator on the packed rows from the same on the full list,
-    relative to the operator's largest entry."""
+    """Largest deviation of each operator on the packed rows (and, in 3D, each link's ghosts
+    packed into ``mirror_slots``) from the same on the full list, relative to the operator's
+    largest entry."""
     n = physics.fluid.n_particles
     full = nbrs.idx[:n]
     packed, overflow = support_neighbours(x, state.fluid.mask, full, physics.fluid.support,
@@ -106,7 +109,10 @@ def _packing_deviations(physics, model, state, x, nbrs):
     reference, bits = _operators(physics, model, state, x, nbrs.idx, full)
     assert int(bits) == 0
     deviations = {}
-    for name, value in _operators(physics, model, state, x, nbrs.idx, packed)[0].items():
+    ghost_slots = mirror_slots(x.shape[1], physics.fluid.ppe_slots)
+    ops, bits = _operators(physics, model, state, x, nbrs.idx, packed, ghost_slots)
+    assert int(bits) == 0
+    for name, value in ops.items():
         value, expected = np.asarray(value), np.asarray(reference[name])
         deviations[name] = float(np.abs(value - expected).max() / np.abs(expected).max())
     return deviations
@@ -118,11 +124,14 @@ def test_packing_loses_no_pair():
 
 
 def test_packing_loses_no_pair_in_3d():
-    """The same at a 3D box, in a fresh interpreter (module docstring)."""
+    """The same at a 3D box, in a fresh interpreter (module docstring), where each link's ghosts
+    are packed too: those outside i's support are left out, and nothing changes. Packed into 4
+    slots, they overflow, and the bit says so."""
     run = subprocess.run([sys.executable, __file__], capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stdout + run.stderr
-    deviations = json.loads(run.stdout.strip().splitlines()[-1])
+    deviations, overflows = json.loads(run.stdout.strip().splitlines()[-1])
     assert len(deviations) == 6 and max(deviations.values()) <= 1e-12, deviations
+    assert overflows
 
 
 def test_packing_reports_overflow():
@@ -135,5 +144,21 @@ def test_packing_reports_overflow():
     assert bool(overflow)
 
 
+@eqx.filter_jit
+def _ghosts_overflow(physics, model, state, x, nbrs):
+    """Whether each link's ghosts overflow 4 slots (the full list's links and neighbours)."""
+    n = physics.fluid.n_particles
+    fp, _ = fluid_pairs(x, state.fluid.mask, nbrs.idx[:n], physics.fluid.support, model.fluid.volume)
+    _, _, links, _ = stage.near_wall_links(
+        nbrs.idx[:n], nbrs.idx.shape[0], state.fluid.mask, state.walls.anchor_features,
+        physics.walls.n_features, n_rows=n, n_slots=CANDIDATES, n_links=CANDIDATES * n)
+    feats = ierp.features(physics.walls, state.walls)
+    i = jnp.clip(links.particle, 0, n - 1)
+    rows = jax.tree.map(lambda a: a[jnp.clip(links.feature, 0, physics.walls.n_features - 1)], feats)
+    return _ghosts_in_support(x, i, fp.j[i], fp.ok[i] & (links.particle < n)[:, None], rows,
+                              physics.fluid.support, 4)[-1]
+
+
 if __name__ == "__main__":
-    print(json.dumps(_packing_deviations(*_jiggled(_box()))))
+    box = _jiggled(_box())
+    print(json.dumps([_packing_deviations(*box), bool(_ghosts_overflow(*box))]))

@@ -143,7 +143,9 @@ def ppe_coefficients(fp: FluidPairs, wp: WallPairs | None):
     coef = fp.lap
     if wp is None:
         return coef
-    return coef + wp.to_particles(wp.lap[:, :-1], coef.shape[0])  # the last slot is i's own ghost
+    if wp.column is None:
+        return coef + wp.to_particles(wp.lap[:, :-1], coef.shape[0])  # the last slot is i's own ghost
+    return coef.at[wp.links.particle[:, None], wp.column].add(wp.lap[:, :-1], mode="drop")
 
 
 def solve_pressure(rhs, coef, j, deficit, padding, p_guess, x, *, tol, maxiter, n_coarse: int):

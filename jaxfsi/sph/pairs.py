@@ -79,6 +79,9 @@ class WallPairs(eqx.Module):
             is one-sided: walls push against an approach and never pull a particle that leaves
             (a wall has no tension beyond carrying the fluid that moves with it).
         contact: (L, dim) nearest point of the feature to particle i (eq. 25's point).
+        column: (L, S) which of i's neighbour slots (:class:`FluidPairs`) each of the first S
+            slots holds where the ghosts are packed (:func:`mirror_slots`, padding = K); None
+            where slot k is neighbour slot k.
     """
 
     links: WallLinks
@@ -90,6 +93,7 @@ class WallPairs(eqx.Module):
     normal: Float[Array, "l k1 d"]
     head: Float[Array, "l k1"]
     contact: Float[Array, "l d"]
+    column: Int[Array, "l s"] | None = None
 
     def particles(self, n: int):
         """Each link's particle index clipped into range, and whether the link is real."""
@@ -163,10 +167,51 @@ def support_neighbours(x, mask, idx, support: float, n_slots: int):
     d = x[:, None, :] - x[j]
     inside = ((idx < n) & mask[j] & mask[:, None]
               & (jnp.sum(d * d, axis=-1) < jnp.asarray(support, x.dtype) ** 2))
-    slot = jnp.where(inside, jnp.cumsum(inside, axis=1, dtype=jnp.int32) - 1, n_slots)
-    row = jnp.broadcast_to(jnp.arange(n)[:, None], idx.shape)
-    packed = jnp.full((n, n_slots), n, idx.dtype).at[row, slot].set(idx, mode="drop")
-    return packed, jnp.any(jnp.sum(inside, axis=1) > n_slots)
+    return _pack(idx, inside, n_slots, n)
+
+
+def _pack(idx, keep, n_slots: int, pad: int):
+    """Each row's entries of ``idx`` where ``keep``, in order, packed into ``n_slots`` (padding
+    ``pad``), and whether some row had more."""
+    slot = jnp.where(keep, jnp.cumsum(keep, axis=1, dtype=jnp.int32) - 1, n_slots)
+    row = jnp.broadcast_to(jnp.arange(idx.shape[0])[:, None], idx.shape)
+    packed = jnp.full((idx.shape[0], n_slots), pad, idx.dtype).at[row, slot].set(idx, mode="drop")
+    return packed, jnp.any(jnp.sum(keep, axis=1) > n_slots)
+
+
+def mirror_slots(dim: int, ppe_slots: int) -> int | None:
+    """Neighbour slots per link for the mirrored pairs: in 3D two thirds of the PPE's, in 2D all
+    of them (None: no packing).
+
+    Only a neighbour whose image M_k x_j lies inside i's support has a kernel weight. A face's,
+    a concave edge's or a concave vertex's images lie behind the wall, in at most half of i's
+    support; a convex edge's half-turn maps its 270° of fluid onto a wedge that overlaps the
+    fluid, at most three quarters. The PPE's slots hold 1.5× the lattice's count, so two thirds
+    of them hold the lattice's count, a third over the convex edge's three quarters (measured
+    at most 30 of 120 beside a channel's faces, 52 round a box's convex edges). Packing these
+    halves the 3D wall stage's triples; in 2D the support has 30 slots and the packing would cost
+    about what it saves."""
+    return (2 * ppe_slots) // 3 if dim == 3 else None
+
+
+def _ghosts_in_support(x, i, j, ok, feat_rows, support: float, n_slots: int):
+    """The (link, neighbour) slots whose image M_k x_j lies inside the support of x_i, packed
+    into ``n_slots`` per link in list order: (j, ok, neighbour slot, padding = K) of the packed
+    slots and whether some link had more (PPE_SLOTS_OVERFLOW). Every triple left out has a kernel weight of exactly zero, so the
+    operators are unchanged. The test keeps a slack of 0.1 % of the support plus a few ulps of
+    the coordinates, so that a triple the kernel still weights is kept however the compiler
+    rounds the image here and in :func:`ierp.mirror`."""
+    from ..walls import ierp3d  # packing is 3D only (mirror_slots)
+
+    x_i = x[i]
+    x_m = jax.vmap(jax.vmap(ierp3d.image, in_axes=(None, 0)))(feat_rows, x[j])
+    d = x_i[:, None, :] - x_m
+    ulps = 64.0 * jnp.finfo(x.dtype).eps * jnp.max(jnp.abs(x_i), axis=-1)
+    reach = 1.001 * jnp.asarray(support, x.dtype) + ulps
+    near = ok & (jnp.sum(d * d, axis=-1) < (reach**2)[:, None])
+    k = j.shape[1]
+    col, too_many = _pack(jnp.broadcast_to(jnp.arange(k, dtype=j.dtype), j.shape), near, n_slots, k)
+    return jnp.take_along_axis(j, jnp.clip(col, 0, k - 1), axis=1), col < k, col, too_many
 
 
 def cut_across_walls(x, idx, rows, cand, feats):
@@ -208,17 +253,23 @@ def fluid_pairs(x, mask, idx, support: float, volume):
 
 
 def wall_pairs(x, v, mask, fluid: FluidPairs, feats, links: WallLinks, support: float, volume,
-               gravity, dt):
-    """Mirrored pair weights for every (link, neighbour or self) triple, and the wall part of
-    each particle's kernel sum; ``links`` come from :func:`wall_links`, ``v`` (m/s) and ``dt``
-    (s) enter the ghosts' pressure head (see :class:`WallPairs`)."""
+               gravity, dt, n_slots: int | None = None):
+    """Mirrored pair weights for every (link, neighbour or self) triple, the wall part of each
+    particle's kernel sum, and whether a link had more ghosts in its support than ``n_slots``
+    (:func:`mirror_slots`; None keeps every neighbour slot). ``links`` come from
+    :func:`wall_links`, ``v`` (m/s) and ``dt`` (s) enter the ghosts' pressure head (see
+    :class:`WallPairs`)."""
     n, dim = x.shape
     n_feat = feats.kind.shape[0]
     real = links.particle < n
     i = jnp.clip(links.particle, 0, n - 1)
-    j = jnp.concatenate([fluid.j[i], i[:, None]], axis=1)
-    ok = jnp.concatenate([fluid.ok[i], mask[i][:, None]], axis=1) & real[:, None]
     feat_rows = jax.tree.map(lambda a: a[jnp.clip(links.feature, 0, n_feat - 1)], feats)
+    j_nb, ok_nb, column, too_many = fluid.j[i], fluid.ok[i] & real[:, None], None, jnp.zeros((), bool)
+    if n_slots is not None and n_slots < j_nb.shape[1]:
+        j_nb, ok_nb, column, too_many = _ghosts_in_support(x, i, j_nb, ok_nb, feat_rows, support,
+                                                           n_slots)
+    j = jnp.concatenate([j_nb, i[:, None]], axis=1)
+    ok = jnp.concatenate([ok_nb, mask[i][:, None]], axis=1) & real[:, None]
 
     def per_link(x_i, v_i, x_js, feat, ok_l):
         weight, x_m, v_wall, a_wall, normal = jax.vmap(lambda x_j: ierp.mirror(feat, x_i, x_j))(x_js)
@@ -241,5 +292,6 @@ def wall_pairs(x, v, mask, fluid: FluidPairs, feats, links: WallLinks, support: 
         normal=normal,
         head=head * (weight != 0.0),
         contact=contact,
+        column=column,
     )
-    return pairs, pairs.to_particles(jnp.sum(w * weight, axis=1), n)
+    return pairs, pairs.to_particles(jnp.sum(w * weight, axis=1), n), too_many

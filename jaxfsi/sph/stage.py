@@ -11,7 +11,8 @@ from ..errors import ErrorBit, flag
 from ..walls import ierp
 from . import isph, neighbours
 from .pairs import (
-    cut_across_walls, fluid_pairs, near_wall_rows, support_neighbours, wall_links, wall_pairs,
+    cut_across_walls, fluid_pairs, mirror_slots, near_wall_rows, support_neighbours, wall_links,
+    wall_pairs,
 )
 
 
@@ -82,8 +83,10 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
             inside = cut_across_walls(fl.x, inside, rows, cand, feats)
     fp, wsum = fluid_pairs(fl.x, fl.mask, inside, fp_static.support, fm.volume.astype(dtype))
     if physics.walls is not None:
-        wp, wsum_wall = wall_pairs(fl.x, fl.v, fl.mask, fp, feats, links, fp_static.support,
-                                   fm.volume.astype(dtype), model.gravity.astype(dtype), dt)
+        wp, wsum_wall, too_many_ghosts = wall_pairs(
+            fl.x, fl.v, fl.mask, fp, feats, links, fp_static.support, fm.volume.astype(dtype),
+            model.gravity.astype(dtype), dt, mirror_slots(fl.x.shape[1], fp_static.ppe_slots))
+        errors = errors | flag(too_many_ghosts, ErrorBit.PPE_SLOTS_OVERFLOW)
         wsum = wsum + wsum_wall
 
     density = fm.density.astype(dtype)

@@ -391,6 +391,15 @@ def plane_pair(origin, normal, x_i, x_j):
     return d_i, d_j, in_front, jnp.where(in_front, d_i + d_j, 1.0)
 
 
+def image(feat: MeshFeatures, x_j):
+    """M x_j (m), the image of x_j under one feature's mirror: reflection in a face's plane,
+    through an edge's line, or through a vertex (a single row of :class:`MeshFeatures`)."""
+    d_j = jnp.dot(x_j - feat.origin, feat.normal)
+    along = feat.origin + d_j * feat.normal
+    return jnp.where(feat.kind == KIND_POLYGON, x_j - 2.0 * d_j * feat.normal,
+                     jnp.where(feat.is_edge, 2.0 * along - x_j, 2.0 * feat.origin - x_j))
+
+
 def mirror(feat: MeshFeatures, x_i, x_j):
     """Mirror of neighbour j for one feature (a single row of :class:`MeshFeatures`); the same
     returns as :func:`jaxfsi.walls.ierp.mirror`."""
@@ -421,9 +430,7 @@ def mirror(feat: MeshFeatures, x_i, x_j):
 
     weight = jnp.where(face, jnp.where(in_front & inside, 1.0, 0.0),
                        jnp.where(corner & inside, feat.weight, 0.0))
-    along = feat.origin + jnp.dot(x_j - feat.origin, feat.normal) * feat.normal
-    x_m = jnp.where(face, x_j - 2.0 * d_j * feat.normal,
-                    jnp.where(feat.is_edge, 2.0 * along - x_j, 2.0 * feat.origin - x_j))
+    x_m = image(feat, x_j)
     # The wall's motion is taken at i's nearest point of the feature, once per (i, k) rather than
     # per pair: exact for rigid motions, first order in the kernel radius for deforming walls.
     cw = _corner_weights(feat, x_i)
