@@ -1,6 +1,7 @@
 """Calibration with gradients of whole runs (``jf.calibrate``): a portal frame's E and σy recovered
 from a synthetic pushover curve, and the parameter coordinates that keep values in bounds."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -12,10 +13,12 @@ E_TRUE, SIGMA_Y_TRUE, STEPS = 2.05e11, 2.35e8, 20
 
 
 def _pushover(physics, model, state, load):
-    """The lateral load at every step of the pushover (the synthetic measurement)."""
+    """The lateral load at every step of the pushover (the synthetic measurement). One compiled
+    step: called op by op, ``simulate``'s scan compiled its body anew at every step (100 s)."""
+    one_step = jax.jit(lambda s: simulate(physics, model, s, 1))
     out = []
     for _ in range(STEPS):
-        state = simulate(physics, model, state, 1)
+        state = one_step(state)
         out.append(load(physics, model, state))
     return jnp.stack(out)
 
