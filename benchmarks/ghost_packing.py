@@ -34,10 +34,11 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def scenes():
-    """(name, scene): a channel's faces, a coupled box's convex edges, and a tank's corners."""
+    """(name, scene): a channel's faces, a coupled column's convex edges, and a tank's corners."""
     return [
         ("piston_bore 3D, 0.1 m channel", jf.scenes.piston_bore(dim=3, breadth=0.1, dx=0.02, depth=0.1,
-                                                                  water_length=0.6, length=1.5)),
+                                                                  water_length=0.6, length=1.5, hold_until=0.3,
+                                                                  stop_at=0.4)),
         ("retaining_column 3D (coupled)", jf.scenes.retaining_column(dim=3)),
         ("dam_break 3D", jf.scenes.dam_break(dim=3, width=0.2, dx=0.0125)),
     ]
