@@ -188,19 +188,19 @@ def mirror_slots(dim: int, ppe_slots: int) -> int | None:
     support; a convex edge's half-turn maps its 270° of fluid onto a wedge that overlaps the
     fluid, at most three quarters. The PPE's slots hold 1.5× the lattice's count, so two thirds
     of them hold the lattice's count, a third over the convex edge's three quarters (measured
-    at most 30 of 120 beside a channel's faces, 52 round a box's convex edges). Packing these
-    halves the 3D wall stage's triples; in 2D the support has 30 slots and the packing would cost
-    about what it saves."""
+    at most 30 of 120 beside a channel's faces, 52 round a box's convex edges). Packing cuts the
+    3D wall stage's triples by a third (``benchmarks/ghost_packing.py``); the 2D support's 30
+    slots are left as they were."""
     return (2 * ppe_slots) // 3 if dim == 3 else None
 
 
 def _ghosts_in_support(x, i, j, ok, feat_rows, support: float, n_slots: int):
     """The (link, neighbour) slots whose image M_k x_j lies inside the support of x_i, packed
     into ``n_slots`` per link in list order: (j, ok, neighbour slot, padding = K) of the packed
-    slots and whether some link had more (PPE_SLOTS_OVERFLOW). Every triple left out has a kernel weight of exactly zero, so the
-    operators are unchanged. The test keeps a slack of 0.1 % of the support plus a few ulps of
-    the coordinates, so that a triple the kernel still weights is kept however the compiler
-    rounds the image here and in :func:`ierp.mirror`."""
+    slots and whether some link had more (PPE_SLOTS_OVERFLOW). Every triple left out has a
+    kernel weight of exactly zero, so the operators are unchanged. The test keeps a slack of
+    0.1 % of the support plus a few ulps of the coordinates, so that a triple the kernel still
+    weights is kept however the compiler rounds the image here and in :func:`ierp.mirror`."""
     from ..walls import ierp3d  # packing is 3D only (mirror_slots)
 
     x_i = x[i]
