@@ -1,6 +1,6 @@
 """Dam break through an elastic gate (Antoci, Gallati & Sibilla 2007; 2D) at several resolutions.
 
-    python benchmarks/elastic_gate.py                       # dx = 10, 7.5, 5 mm to 0.4 s
+    python benchmarks/elastic_gate.py                       # dx = 10, 5, 2.5 mm to 0.4 s
     python benchmarks/elastic_gate.py --dx 0.01 --t-end 0.2
 
 Runs ``jf.scenes.elastic_gate`` (E = 10 MPa, ν = 0.4, the plane-strain modulus E/(1 − ν²), three
@@ -31,10 +31,15 @@ BAND_DX, BAND_DY = (0.040, 0.045), (0.015, 0.020)
 
 
 def one_run(dx: float, t_end: float, iterations: int) -> tuple[dict, dict]:
-    """Run the gate at spacing ``dx`` (m) to ``t_end`` (s); the report and the tip's histories."""
+    """Run the gate at spacing ``dx`` (m) to ``t_end`` (s); the report and the tip's histories
+    (None, and the report says why, where the run stopped on an error)."""
     scene = jf.scenes.elastic_gate(dx=dx, t_end=t_end, iterations=iterations)
     start = time.perf_counter()
-    result = jf.run(scene, save_dt=0.005, progress=True)
+    try:
+        result = jf.run(scene, save_dt=0.005, progress=True)
+    except jf.SimulationError as failure:  # a resolution that fails is a result too
+        return dict(dx=dx, iterations=iterations, failed=str(failure),
+                    wall_s=time.perf_counter() - start), None
     wall = time.perf_counter() - start
     t = np.asarray(result.series["t"])
     tip_dx, tip_dy = np.asarray(result.series["tip_dx"]), np.asarray(result.series["tip_dy"])
@@ -74,7 +79,7 @@ def figure(histories: dict, path: Path):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dx", type=float, nargs="+", default=[0.01, 0.0075, 0.005])
+    ap.add_argument("--dx", type=float, nargs="+", default=[0.01, 0.005, 0.0025])
     ap.add_argument("--t-end", type=float, default=0.4)
     ap.add_argument("--iterations", type=int, default=3, help="fluid passes per step")
     ap.add_argument("--out", default=str(RESULTS))
@@ -85,7 +90,8 @@ def main():
     for dx in args.dx:
         report, history = one_run(dx, args.t_end, args.iterations)
         runs.append(report)
-        histories[f"dx = {1e3 * dx:g} mm"] = history
+        if history is not None:
+            histories[f"dx = {1e3 * dx:g} mm"] = history
         print(json.dumps(report, indent=2), flush=True)
     machine = dict(platform=platform.platform(), processor=platform.processor(),
                    devices=[str(d) for d in jax.devices()], jax=jax.__version__)
