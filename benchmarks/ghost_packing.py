@@ -17,9 +17,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -29,6 +28,9 @@ import numpy as np
 import jaxfsi as jf
 from jaxfsi.sph import pairs, stage
 from jaxfsi.step import step
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from fluid_throughput import machine  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -106,10 +108,7 @@ def main(argv=None):
         print(f"{name:34s} {row['particles']:6d} particles  packed {row['ms_per_step_cpu']['packed']:7.1f}  "
               f"full {row['ms_per_step_cpu']['full']:7.1f} ms CPU/step  ({row['full_over_packed_cpu']:.2f}x)  "
               f"|dp|/max p {row['max_dp_rel']:.1e}  errors {row['errors']}", flush=True)
-    out = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                       "processor": platform.processor(), "jax": jax.__version__,
-                       "load_average_1min": os.getloadavg()[0]},
-           "steps": args.steps, "repeats": args.repeats, "rows": rows}
+    out = {"machine": machine(), "steps": args.steps, "repeats": args.repeats, "rows": rows}
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "ghost_packing.json").write_text(json.dumps(out, indent=2) + "\n")
 

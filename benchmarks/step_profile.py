@@ -7,7 +7,7 @@ nothing it computes. The step is compiled, warmed up, and ``--steps`` steps run 
 ``jax.profiler``; every executed XLA operation's time is then booked to the stage whose scope
 its metadata names (``other``: the step's own bookkeeping, outside every stage).
 
-    python benchmarks/step_profile.py                    # about 3 minutes on 2 cores
+    python benchmarks/step_profile.py                    # about 4 minutes on 2 cores
     python benchmarks/step_profile.py --size 40000
 
 Writes ``benchmarks/results/step_profile.json`` and prints the table.
@@ -124,7 +124,8 @@ def profile(dim: int, size: int, steps: int, warm: int) -> dict:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--size", type=int, default=10000, help="target particle count in each dimension")
-    p.add_argument("--steps", type=int, default=5, help="profiled steps")
+    p.add_argument("--steps", type=int, default=20,
+                   help="profiled steps (enough to average the neighbour list's rebuilds)")
     p.add_argument("--warm", type=int, default=20, help="steps before profiling (the column starts to fall)")
     args = p.parse_args(argv)
     _install_scopes()
