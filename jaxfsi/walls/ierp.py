@@ -215,8 +215,9 @@ def mirror(feat: Features, x_i, x_j):
     hi_share = joint_share(-s_past / jnp.where(feat.share_hi > 0.0, feat.share_hi, 1.0))
     hard_lo = jnp.where(s_cross < 0.0, feat.run_lo, 1.0)
     hard_hi = jnp.where(s_past >= 0.0, feat.run_hi, 1.0)
-    reach_lo = jnp.where(feat.share_lo > 0.0, feat.flat_lo * lo_share + (1.0 - feat.flat_lo) * hard_lo, hard_lo)
-    reach_hi = jnp.where(feat.share_hi > 0.0, feat.flat_hi * hi_share + (1.0 - feat.flat_hi) * hard_hi, hard_hi)
+    # flat is 0 wherever no band is shared (share = 0), and the blend is then the hard split
+    reach_lo = feat.flat_lo * lo_share + (1.0 - feat.flat_lo) * hard_lo
+    reach_hi = feat.flat_hi * hi_share + (1.0 - feat.flat_hi) * hard_hi
     reach = reach_lo * reach_hi
     in_region = _passes_cuts(feat, x_i) & _passes_cuts(feat, x_j)
     seg_weight = jnp.where(in_front & in_region, reach, 0.0)
