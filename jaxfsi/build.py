@@ -412,7 +412,7 @@ def build(scene: Scene):
 
 
 def allocate_neighbours(physics, fluid, walls, *, extra_capacity: int = 0):
-    """A fresh jax-md neighbour list for the current positions (host side, not jittable)."""
+    """A fresh neighbour list for the current positions (host side, not jittable)."""
     anchors = None if walls is None else anchor_positions(walls)
     pts = neighbours.list_positions(physics.fluid, fluid.x, anchors)
     return neighbours.allocate(physics.fluid, pts, extra_capacity=extra_capacity)

@@ -39,7 +39,8 @@ class State(eqx.Module):
         walls: ``jaxfsi.walls.WallState`` or ``None``.
         frame: the frame solver's state or ``None``.
         coupling: ``jaxfsi.coupling.types.CouplingState`` when the scene has fluid and frame.
-        nbrs: the jax-md neighbour list over fluid particles and wall anchors, or ``None``.
+        nbrs: the fluid particles' neighbour list over particles and wall anchors (jax-md cell list),
+            or ``None``.
         errors: OR of :class:`jaxfsi.errors.ErrorBit` over all steps.
         energy: :class:`Energy` ledger of the fluid, or ``None``.
     """

@@ -62,10 +62,15 @@ def _sub(leaves, *names):
     return {k: leaves[k] for k in names}
 
 
-def _tilted(scene, g_x):
-    """``scene`` with gravity tilted by ``g_x`` (m/s²) along x: at g_x = 0 the still tank is
-    symmetric, and d(floor load)/dg_x sits at a tie of its switches (docs/gradients.md)."""
-    return dataclasses.replace(scene, gravity=(g_x,) + tuple(scene.gravity[1:]))
+def _tilted(scene, g_side, axis=0):
+    """``scene`` with gravity tilted by ``g_side`` (m/s²) along ``axis``. Untilted, the still
+    tank is symmetric and d(floor load)/dg_x sits at a tie of its switches; in the 3D channel
+    the particles' transverse velocities are zero up to rounding, so the side walls' guards sit
+    on ties that each compilation's rounding breaks its own way (reverse and forward then differed
+    by 2e-5 of the gradient; tilted, by 2e-15). See docs/gradients.md."""
+    gravity = list(scene.gravity)
+    gravity[axis] = g_side
+    return dataclasses.replace(scene, gravity=tuple(gravity))
 
 
 def _candidates(scene, capacity):
@@ -88,9 +93,9 @@ CASES = {
                                                          stop_at=0.3), (8,), "kinetic_energy",
                            {**_sub(FLUID, "density", "viscosity"), "wall_velocity": lambda m: m.walls.motion_velocity},
                            checkpoint=True, warmup=2),
-    "piston_bore_3d": Case(lambda: _candidates(jf.scenes.piston_bore(
+    "piston_bore_3d": Case(lambda: _tilted(_candidates(jf.scenes.piston_bore(
         dim=3, depth=0.075, water_length=0.15, length=0.8, breadth=0.075, dx=0.025, peak_velocity=1.0,
-        ramp_up=0.05, hold_until=0.1, stop_at=0.15), 16), (3,), "kinetic_energy",
+        ramp_up=0.05, hold_until=0.1, stop_at=0.15), 16), 0.2, axis=1), (3,), "kinetic_energy",
                            {"density": FLUID["density"], "wall_velocity": lambda m: m.walls.motion_velocity},
                            warmup=2),
     # 200 steps of Newmark-β, dt = T₁/100

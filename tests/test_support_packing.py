@@ -41,10 +41,10 @@ def _step_tank():
 
 
 @eqx.filter_jit
-def _operators(physics, model, state, x, list_idx, idx, ghost_slots=None):
+def _operators(physics, model, state, x, nbrs, idx, ghost_slots=None):
     """Kernel sums, the PPE weights as a dense matrix, and the divergence, Laplacian and pressure
     gradient of fixed random fields, all built from the neighbour rows ``idx``, with the wall
-    links from the full list ``list_idx`` (particles and anchors) and each link's ghosts packed
+    links from the full list ``nbrs`` (particles and anchors) and each link's ghosts packed
     into ``ghost_slots`` (None: every slot); and the wall candidates' overflow bits, with the
     ghosts' overflow as bit 30. One compiled program (op-by-op dispatch compiled each operation
     apart)."""
@@ -53,7 +53,7 @@ def _operators(physics, model, state, x, list_idx, idx, ghost_slots=None):
     fp, wsum = fluid_pairs(x, fl.mask, idx, physics.fluid.support, model.fluid.volume)
     feats = ierp.features(physics.walls, state.walls)
     _, _, links, bits = stage.near_wall_links(
-        list_idx[:n], list_idx.shape[0], fl.mask, state.walls.anchor_features,
+        nbrs.idx, nbrs.n_points, fl.mask, state.walls.anchor_features,
         physics.walls.n_features, n_rows=n, n_slots=CANDIDATES, n_links=CANDIDATES * n)
     u = jax.random.normal(jax.random.PRNGKey(2), x.shape, x.dtype)
     p = 1e3 * jax.random.normal(jax.random.PRNGKey(3), (n,), x.dtype)
@@ -90,7 +90,7 @@ def test_ppe_weights_are_symmetric_at_convex_and_concave_corners():
     """Every wall rule keeps the PPE symmetric: the crossing point is symmetric in the pair, and
     a convex corner's regions are tested on both particles (``jaxfsi.walls.ierp``)."""
     physics, model, state, x, nbrs = _jiggled(_step_tank())
-    ops, bits = _operators(physics, model, state, x, nbrs.idx, nbrs.idx[:physics.fluid.n_particles])
+    ops, bits = _operators(physics, model, state, x, nbrs, nbrs.idx[:physics.fluid.n_particles])
     assert int(bits) == 0
     dense = np.asarray(ops["PPE weights"])
     assert np.abs(dense - dense.T).max() <= 1e-12 * np.abs(dense).max()
@@ -106,11 +106,11 @@ def _packing_deviations(physics, model, state, x, nbrs):
                                           physics.fluid.ppe_slots)
     assert not bool(overflow)
     assert packed.shape[1] < full.shape[1]
-    reference, bits = _operators(physics, model, state, x, nbrs.idx, full)
+    reference, bits = _operators(physics, model, state, x, nbrs, full)
     assert int(bits) == 0
     deviations = {}
     ghost_slots = mirror_slots(x.shape[1], physics.fluid.ppe_slots)
-    ops, bits = _operators(physics, model, state, x, nbrs.idx, packed, ghost_slots)
+    ops, bits = _operators(physics, model, state, x, nbrs, packed, ghost_slots)
     assert int(bits) == 0
     for name, value in ops.items():
         value, expected = np.asarray(value), np.asarray(reference[name])
@@ -150,7 +150,7 @@ def _ghosts_overflow(physics, model, state, x, nbrs):
     n = physics.fluid.n_particles
     fp, _ = fluid_pairs(x, state.fluid.mask, nbrs.idx[:n], physics.fluid.support, model.fluid.volume)
     _, _, links, _ = stage.near_wall_links(
-        nbrs.idx[:n], nbrs.idx.shape[0], state.fluid.mask, state.walls.anchor_features,
+        nbrs.idx[:n], nbrs.n_points, state.fluid.mask, state.walls.anchor_features,
         physics.walls.n_features, n_rows=n, n_slots=CANDIDATES, n_links=CANDIDATES * n)
     feats = ierp.features(physics.walls, state.walls)
     i = jnp.clip(links.particle, 0, n - 1)

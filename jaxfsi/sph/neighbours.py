@@ -1,59 +1,126 @@
 """Neighbour search with jax-md cell lists over fluid particles and wall anchors (DESIGN.md §3.1).
 
-One Dense list covers both: fluid–fluid pairs and particle–anchor pairs, from which each particle's
-candidate wall features are gathered into a fixed number of slots. Both have a capacity; overflow
-is a traced flag carried into the state's error bits and cured by the host driver.
+One list of fluid rows covers both: fluid–fluid pairs and particle–anchor pairs, from which each
+particle's candidate wall features are gathered into a fixed number of slots. Both have a
+capacity; overflow is a traced flag carried into the state's error bits and cured by the host
+driver.
 """
 
 from __future__ import annotations
 
-import contextlib
-import warnings
+import dataclasses
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jax_md import partition, space
+from jax_md import partition
 
 from ..errors import ErrorBit, flag
 from .types import FluidPhysics
 
 
-def neighbor_fn(physics: FluidPhysics) -> partition.NeighborListFns:
-    """jax-md's allocate/update pair for this scene's box and cutoff."""
-    displacement, _ = space.free()
-    return partition.neighbor_list(
-        displacement,
-        jnp.asarray(physics.box),
-        r_cutoff=physics.cutoff,
-        dr_threshold=physics.skin,
-        capacity_multiplier=physics.capacity_multiplier,
-        format=partition.Dense,
-    )
+class NeighbourList(eqx.Module):
+    """The fluid particles' neighbours among all the list's points, [fluid; wall anchors].
+
+    Only the fluid rows are built: an anchor's own neighbours are never used, and in a channel
+    the anchors of its walls outnumber the particles (the 3D piston bore: 5,112 anchors and 750
+    particles), so jax-md's Dense list over every point spent most of its time on rows nobody
+    reads. The points are hashed by jax-md's cell list; each particle's row gathers the 3^dim
+    cells round its own, one cell offset at a time, so that the candidates of only one offset
+    are held at once.
+
+    Attributes:
+        idx: (particles, max_occupancy) point indices within cutoff + skin of each particle at the
+            last rebuild, in increasing cell-offset order, padded with ``n_points``.
+        reference: (n_points, dim) the points at the last rebuild (m).
+        overflow: a cell or a row held more than its capacity at some rebuild since allocation.
+        n_points: the list's length, particles plus anchors (the padding index).
+        max_occupancy: slots per row.
+        cell_list_capacity: slots per cell of the cell list.
+    """
+
+    idx: jax.Array
+    reference: jax.Array
+    overflow: jax.Array
+    n_points: int = eqx.field(static=True)
+    max_occupancy: int = eqx.field(static=True)
+    cell_list_capacity: int = eqx.field(static=True)
+
+    @property
+    def did_buffer_overflow(self):
+        return self.overflow
 
 
-@contextlib.contextmanager
-def _index_casts_quiet():
-    """jax-md's Dense pruning (``partition.prune_neighbor_list_dense``) scatters its int64
-    candidate indices (its cell list's ``arange`` under x64) into an int32 list, and JAX warns
-    (FutureWarning) at each trace. The values are particle indices below the point count, which
-    the int32 list holds exactly, so only that warning is silenced, and only around jax-md."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="scatter inputs have incompatible types",
-                                category=FutureWarning)
-        yield
+def _cell_list(physics: FluidPhysics) -> partition.CellListFns:
+    """jax-md's cell list over the list's box with cells at least cutoff + skin wide. A box
+    narrower than three cells in some direction is widened to three there: jax-md needs three,
+    and the extra cells stay empty (the points lie in the box)."""
+    radius = physics.cutoff + physics.skin
+    box = np.maximum(np.asarray(physics.box, float), 3.0 * radius)
+    return partition.cell_list(box, radius, physics.capacity_multiplier)
 
 
-def allocate(physics: FluidPhysics, pts, *, extra_capacity: int = 0):
-    """A fresh list for the points ``pts`` (host side, not jittable)."""
-    with _index_casts_quiet():
-        return neighbor_fn(physics).allocate(pts, extra_capacity=extra_capacity)
+def _rows(physics: FluidPhysics, pts, cells: partition.CellList, max_occupancy: int):
+    """The fluid rows from the hashed points: (idx, most neighbours any row has)."""
+    n, n_points, dim = physics.n_particles, pts.shape[0], pts.shape[1]
+    radius_sq = (physics.cutoff + physics.skin) ** 2
+    capacity = cells.id_buffer.shape[dim]
+    per_side = np.asarray(cells.id_buffer.shape[:dim][::-1])  # cells along x, y(, z)
+    hash_of = np.cumprod(np.concatenate([[1], per_side[:-1]]))
+    cell_ids = cells.id_buffer.reshape(-1, capacity)
+    cell_pos = cells.position_buffer.reshape(-1, capacity, dim)
+    own_cell = cells.particle_cell_id[:n]
+    x = pts[:n]
+    me = jnp.arange(n, dtype=jnp.int32)[:, None]
+    rows = jnp.broadcast_to(me, (n, capacity))
+
+    def one_offset(carry, shift):
+        idx, count = carry
+        flat = jnp.sum(jnp.mod(own_cell + shift, per_side) * hash_of, axis=1)
+        ids = cell_ids[flat]  # (n, capacity)
+        d_sq = jnp.sum((cell_pos[flat] - x[:, None, :]) ** 2, axis=-1)
+        keep = (d_sq < radius_sq) & (ids < n_points) & (ids != me)
+        slot = count[:, None] + jnp.cumsum(keep, axis=1, dtype=jnp.int32) - 1
+        idx = idx.at[rows, jnp.where(keep, slot, max_occupancy)].set(ids, mode="drop")
+        return (idx, count + jnp.sum(keep, axis=1, dtype=jnp.int32)), None
+
+    shifts = np.stack(np.meshgrid(*[[-1, 0, 1]] * dim, indexing="ij"), -1).reshape(-1, dim)
+    start = (jnp.full((n, max_occupancy), n_points, jnp.int32), jnp.zeros(n, jnp.int32))
+    (idx, count), _ = lax.scan(one_offset, start, jnp.asarray(shifts, jnp.int32))
+    return idx, jnp.max(count)
 
 
-def update(nbrs, pts):
-    """The list ``nbrs`` brought up to the points ``pts`` (traceable)."""
-    with _index_casts_quiet():
-        return nbrs.update(pts)
+def allocate(physics: FluidPhysics, pts, *, extra_capacity: int = 0) -> NeighbourList:
+    """A fresh list for the points ``pts`` (host side, not jittable): cells and rows sized for
+    them times ``capacity_multiplier``, plus ``extra_capacity`` slots each."""
+    cells = _cell_list(physics).allocate(pts, extra_capacity=extra_capacity)
+    dim = pts.shape[1]
+    widest = 3**dim * cells.id_buffer.shape[dim]
+    _, most = _rows(physics, pts, cells, widest)
+    max_occupancy = min(int(int(most) * physics.capacity_multiplier) + extra_capacity, widest,
+                        pts.shape[0] - 1)
+    idx, _ = _rows(physics, pts, cells, max_occupancy)
+    return NeighbourList(idx=idx, reference=pts, overflow=jnp.asarray(bool(cells.did_buffer_overflow)),
+                         n_points=pts.shape[0], max_occupancy=max_occupancy,
+                         cell_list_capacity=cells.id_buffer.shape[dim])
+
+
+def update(physics: FluidPhysics, nbrs: NeighbourList, pts) -> NeighbourList:
+    """The list ``nbrs`` brought up to the points ``pts`` (traceable): rebuilt at its capacities
+    once any point has moved half the skin since the last rebuild, as is otherwise."""
+
+    def rebuild(_):
+        cells = _cell_list(physics).update(pts, nbrs.cell_list_capacity)
+        idx, most = _rows(physics, pts, cells, nbrs.max_occupancy)
+        overflow = nbrs.overflow | cells.did_buffer_overflow | (most > nbrs.max_occupancy)
+        return idx, pts, overflow
+
+    moved_sq = jnp.max(jnp.sum((pts - nbrs.reference) ** 2, axis=1))
+    idx, reference, overflow = lax.cond(moved_sq > (0.5 * physics.skin) ** 2, rebuild,
+                                        lambda _: (nbrs.idx, nbrs.reference, nbrs.overflow), None)
+    return dataclasses.replace(nbrs, idx=idx, reference=reference, overflow=overflow)
 
 
 def list_positions(physics: FluidPhysics, x_fluid, anchors):

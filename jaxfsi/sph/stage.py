@@ -31,10 +31,10 @@ class FluidStep(eqx.Module):
 
 
 def update_neighbours(physics, state):
-    """Stage 1: refresh the jax-md list over particles and wall anchors."""
+    """Stage 1: refresh the particles' neighbour list over particles and wall anchors."""
     anchors = None if physics.walls is None else ierp.anchor_positions(state.walls)
     pts = neighbours.list_positions(physics.fluid, state.fluid.x, anchors)
-    nbrs = neighbours.update(state.nbrs, pts)
+    nbrs = neighbours.update(physics.fluid, state.nbrs, pts)
     return nbrs, flag(nbrs.did_buffer_overflow, ErrorBit.NEIGHBOUR_OVERFLOW)
 
 
@@ -74,7 +74,7 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
         n_feat = physics.walls.n_features
         feats = ierp.features(physics.walls, state.walls)
         rows, cand, links, bits = near_wall_links(
-            idx, nbrs.idx.shape[0], fl.mask, state.walls.anchor_features, n_feat,
+            idx, nbrs.n_points, fl.mask, state.walls.anchor_features, n_feat,
             n_rows=fp_static.wall_rows, n_slots=physics.walls.candidate_capacity,
             n_links=fp_static.wall_links,
         )

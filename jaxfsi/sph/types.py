@@ -16,7 +16,7 @@ class FluidPhysics(eqx.Module):
         box: (dim,) size of the neighbour-list box (m); positions are shifted by ``origin``.
         origin: (dim,) lower corner of the domain (m).
         skin: neighbour-list skin (m).
-        capacity_multiplier: jax-md's head-room factor at allocation.
+        capacity_multiplier: the neighbour list's head-room factor at allocation (cells and rows).
         cg_maxiter: CG iteration cap.
         cg_coarse: aggregates of the two-level CG preconditioner (0: Jacobi only).
         ppe_slots: slots per particle for its neighbours inside the support, on which every
