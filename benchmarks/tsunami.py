@@ -7,7 +7,7 @@
 Writes ``tsunami_case<C>_<dim>d_dx<D>[_float32].json`` (wall time per simulated second, of it the
 compile and the stepping, particles, steps, fracture events with building and member, peak base
 shear per building, peak memory, machine) and a ``..._t<T>.png`` snapshot of the end state
-(particles coloured by pressure, members by yield function, broken ends marked; 2D). Run with
+(particles coloured by pressure, members by yield function, broken ends marked; in 3D the side view). Run with
 ``--t-end`` at the times a snapshot is wanted; ``--dtype float32`` for state and operators in
 float32 (the PPE is solved in float64).
 """
@@ -29,7 +29,8 @@ from jaxfsi.scenes.tsunami import fracture_sequence, tsunami_frames
 
 
 def snapshot(state, scene, path, t):
-    """Particles by pressure, element axes by yield function, broken ends as crosses (2D)."""
+    """Particles by pressure, element axes by yield function, broken ends as crosses; in 3D the
+    side view (x against height), every particle across the channel drawn."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -37,16 +38,17 @@ def snapshot(state, scene, path, t):
     fl, fr = state.fluid, state.frame
     x, p = np.asarray(fl.x)[np.asarray(fl.mask)], np.asarray(fl.p)[np.asarray(fl.mask)]
     fig, ax = plt.subplots(figsize=(12, 3.5))
-    sc = ax.scatter(x[:, 0], x[:, 1], c=p, s=2, cmap="viridis")
+    up = x.shape[1] - 1  # the vertical axis
+    sc = ax.scatter(x[:, 0], x[:, up], c=p, s=2, cmap="viridis")
     fig.colorbar(sc, ax=ax, label="p (Pa)")
     xn, conn = np.asarray(fr.x), np.asarray(fr.conn)
     yv = np.asarray(fr.yield_value)
     cmap = plt.get_cmap("inferno")
     for e in range(len(scene.frame.members) * scene.frame.elements_per_member):
         a, b = conn[e]
-        ax.plot(xn[[a, b], 0], xn[[a, b], 1], color=cmap(min(float(yv[e]), 1.0)), lw=3)
+        ax.plot(xn[[a, b], 0], xn[[a, b], up], color=cmap(min(float(yv[e]), 1.0)), lw=3)
         for k in np.nonzero(np.asarray(fr.broken)[e])[0]:
-            ax.plot(*xn[conn[e, k], :2], "rx", ms=8)
+            ax.plot(xn[conn[e, k], 0], xn[conn[e, k], up], "rx", ms=8)
     ax.set_aspect("equal")
     ax.set_xlim(0, scene.params["length"])
     ax.set_ylim(0, 5)
@@ -64,12 +66,17 @@ def main():
     ap.add_argument("--save-dt", type=float, default=0.05)
     ap.add_argument("--dtype", default="float64")
     ap.add_argument("--iterations", type=int, default=3, help="fluid passes per step")
+    ap.add_argument("--h-over-dx", type=float, default=None,
+                    help="kernel support over dx (default: the project's, 2.4 in 2D and 2.6 in 3D; "
+                         "in 3D at dx = 0.1 m the 0.24 m members need 2.4, the paper's)")
     ap.add_argument("--out", default="benchmarks/results")
     args = ap.parse_args()
 
     scene = tsunami_frames(case=args.case, dim=args.dim, dx=args.dx, t_end=args.t_end, dtype=args.dtype,
-                           iterations=args.iterations)
-    stem = f"tsunami_case{args.case}_{args.dim}d_dx{args.dx:g}" + ("" if args.dtype == "float64" else f"_{args.dtype}")
+                           iterations=args.iterations, h_over_dx=args.h_over_dx)
+    stem = (f"tsunami_case{args.case}_{args.dim}d_dx{args.dx:g}"
+            + ("" if args.h_over_dx is None else f"_h{args.h_over_dx:g}")
+            + ("" if args.dtype == "float64" else f"_{args.dtype}"))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.time()
@@ -78,7 +85,8 @@ def main():
     series = result.series
     physics, _, _ = jf.build(scene)
     report = dict(
-        case=args.case, dim=args.dim, dx=args.dx, dtype=args.dtype, iterations=args.iterations,
+        case=args.case, dim=args.dim, dx=args.dx, h_over_dx=args.h_over_dx, dtype=args.dtype,
+        iterations=args.iterations,
         t_end=float(result.state.t),
         particles=int(physics.fluid.n_particles), steps=int(result.summary.get("steps", 0)),
         wall_s=wall, wall_s_per_simulated_s=wall / max(float(result.state.t), 1e-12),
