@@ -243,7 +243,7 @@ def wall_links(scene: Scene, physics, state) -> int:
                              "link, or None for the default")
         return min(scene.numerics.wall_links, most)
     n = fluid.n_particles
-    cand, _ = neighbours.candidates(state.nbrs.idx[:n], n, state.walls.anchor_features,
+    cand, _ = neighbours.candidates(state.nbrs.idx, n, state.walls.anchor_features,
                                     walls.n_features, walls.candidate_capacity)
     links = int(jnp.sum((cand < walls.n_features) & state.fluid.mask[:, None]))
     return min(most, max(2 * links, fluid.wall_rows))

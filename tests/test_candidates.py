@@ -65,7 +65,7 @@ def test_3d_list_builds_and_traces_without_the_index_cast_warning():
         nbrs, bit = eqx.filter_jit(stage.update_neighbours)(physics, state)
     n = physics.fluid.n_particles
     x = np.asarray(state.fluid.x)
-    idx = np.asarray(nbrs.idx[:n])
+    idx = np.asarray(nbrs.idx)
     assert int(bit) == 0
     # Every fluid pair within the cutoff is listed (the list's own contract, checked directly).
     d = np.linalg.norm(x[:, None] - x[None], axis=-1)

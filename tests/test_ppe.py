@@ -21,10 +21,10 @@ def _operator():
     state = eqx.tree_at(lambda s: s.fluid.x, state, x)
     nbrs, _ = stage.update_neighbours(physics, state)
     n = physics.fluid.n_particles
-    idx = nbrs.idx[:n]
+    idx = nbrs.idx
     fp, _ = fluid_pairs(x, state.fluid.mask, idx, physics.fluid.support, model.fluid.volume)
     feats = ierp.features(physics.walls, state.walls)
-    _, _, links, bits = stage.near_wall_links(idx, nbrs.idx.shape[0], state.fluid.mask,
+    _, _, links, bits = stage.near_wall_links(idx, nbrs.n_points, state.fluid.mask,
                                               state.walls.anchor_features,
                                               physics.walls.n_features, n_rows=n, n_slots=8,
                                               n_links=8 * n)

@@ -90,7 +90,7 @@ def test_ppe_weights_are_symmetric_at_convex_and_concave_corners():
     """Every wall rule keeps the PPE symmetric: the crossing point is symmetric in the pair, and
     a convex corner's regions are tested on both particles (``jaxfsi.walls.ierp``)."""
     physics, model, state, x, nbrs = _jiggled(_step_tank())
-    ops, bits = _operators(physics, model, state, x, nbrs, nbrs.idx[:physics.fluid.n_particles])
+    ops, bits = _operators(physics, model, state, x, nbrs, nbrs.idx)
     assert int(bits) == 0
     dense = np.asarray(ops["PPE weights"])
     assert np.abs(dense - dense.T).max() <= 1e-12 * np.abs(dense).max()
@@ -100,8 +100,7 @@ def _packing_deviations(physics, model, state, x, nbrs):
     """Largest deviation of each operator on the packed rows (and, in 3D, each link's ghosts
     packed into ``mirror_slots``) from the same on the full list, relative to the operator's
     largest entry."""
-    n = physics.fluid.n_particles
-    full = nbrs.idx[:n]
+    full = nbrs.idx
     packed, overflow = support_neighbours(x, state.fluid.mask, full, physics.fluid.support,
                                           physics.fluid.ppe_slots)
     assert not bool(overflow)
@@ -137,9 +136,8 @@ def test_packing_loses_no_pair_in_3d():
 def test_packing_reports_overflow():
     """A row with more neighbours inside the support than slots sets the overflow flag."""
     physics, _, state = jf.build(_step_tank())
-    n = physics.fluid.n_particles
     nbrs, _ = stage.update_neighbours(physics, state)
-    _, overflow = support_neighbours(state.fluid.x, state.fluid.mask, nbrs.idx[:n],
+    _, overflow = support_neighbours(state.fluid.x, state.fluid.mask, nbrs.idx,
                                      physics.fluid.support, 10)
     assert bool(overflow)
 
@@ -148,9 +146,9 @@ def test_packing_reports_overflow():
 def _ghosts_overflow(physics, model, state, x, nbrs):
     """Whether each link's ghosts overflow 4 slots (the full list's links and neighbours)."""
     n = physics.fluid.n_particles
-    fp, _ = fluid_pairs(x, state.fluid.mask, nbrs.idx[:n], physics.fluid.support, model.fluid.volume)
+    fp, _ = fluid_pairs(x, state.fluid.mask, nbrs.idx, physics.fluid.support, model.fluid.volume)
     _, _, links, _ = stage.near_wall_links(
-        nbrs.idx[:n], nbrs.n_points, state.fluid.mask, state.walls.anchor_features,
+        nbrs.idx, nbrs.n_points, state.fluid.mask, state.walls.anchor_features,
         physics.walls.n_features, n_rows=n, n_slots=CANDIDATES, n_links=CANDIDATES * n)
     feats = ierp.features(physics.walls, state.walls)
     i = jnp.clip(links.particle, 0, n - 1)

@@ -48,10 +48,6 @@ class NeighbourList(eqx.Module):
     max_occupancy: int = eqx.field(static=True)
     cell_list_capacity: int = eqx.field(static=True)
 
-    @property
-    def did_buffer_overflow(self):
-        return self.overflow
-
 
 def _cell_list(physics: FluidPhysics) -> partition.CellListFns:
     """jax-md's cell list over the list's box with cells at least cutoff + skin wide. A box
@@ -94,14 +90,16 @@ def _rows(physics: FluidPhysics, pts, cells: partition.CellList, max_occupancy: 
 
 def allocate(physics: FluidPhysics, pts, *, extra_capacity: int = 0) -> NeighbourList:
     """A fresh list for the points ``pts`` (host side, not jittable): cells and rows sized for
-    them times ``capacity_multiplier``, plus ``extra_capacity`` slots each."""
+    them times ``capacity_multiplier``, plus ``extra_capacity`` slots each. The rows are built
+    once, as wide as 3^dim cells can fill, and cut to the width chosen: each row is packed from
+    its first slot, so the cut loses nothing."""
     cells = _cell_list(physics).allocate(pts, extra_capacity=extra_capacity)
     dim = pts.shape[1]
     widest = 3**dim * cells.id_buffer.shape[dim]
-    _, most = _rows(physics, pts, cells, widest)
+    idx, most = _rows(physics, pts, cells, widest)
     max_occupancy = min(int(int(most) * physics.capacity_multiplier) + extra_capacity, widest,
                         pts.shape[0] - 1)
-    idx, _ = _rows(physics, pts, cells, max_occupancy)
+    idx = idx[:, :max_occupancy]
     return NeighbourList(idx=idx, reference=pts, overflow=jnp.asarray(bool(cells.did_buffer_overflow)),
                          n_points=pts.shape[0], max_occupancy=max_occupancy,
                          cell_list_capacity=cells.id_buffer.shape[dim])

@@ -35,7 +35,7 @@ def update_neighbours(physics, state):
     anchors = None if physics.walls is None else ierp.anchor_positions(state.walls)
     pts = neighbours.list_positions(physics.fluid, state.fluid.x, anchors)
     nbrs = neighbours.update(physics.fluid, state.nbrs, pts)
-    return nbrs, flag(nbrs.did_buffer_overflow, ErrorBit.NEIGHBOUR_OVERFLOW)
+    return nbrs, flag(nbrs.overflow, ErrorBit.NEIGHBOUR_OVERFLOW)
 
 
 def near_wall_links(idx, list_length: int, mask, anchor_features, n_features: int, *,
@@ -62,7 +62,7 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     dtype = fl.x.dtype
     dt = model.dt.astype(dtype)
     n = fp_static.n_particles
-    idx = nbrs.idx[:n]
+    idx = nbrs.idx
     inside, too_many = support_neighbours(fl.x, fl.mask, idx, fp_static.support,
                                           min(fp_static.ppe_slots, idx.shape[1]))
     errors = flag(too_many, ErrorBit.PPE_SLOTS_OVERFLOW)
