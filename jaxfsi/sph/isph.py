@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 from ..walls import ierp
 from . import cg, coarse
-from .pairs import FluidPairs, WallPairs
+from .pairs import FluidPairs, WallLinks, WallPairs
 
 
 class WallLoads(eqx.Module):
@@ -204,7 +204,7 @@ class Guard(eqx.Module):
     v_wall: jax.Array
 
 
-def impermeability(x, v, dt, feats, rows, cand, clearance_min):
+def impermeability(x, v, dt, feats, rows, links: WallLinks, n_slots: int, clearance_min):
     """Stop particles from approaching a wall closer than ``clearance_min`` within one step.
 
     The mirrored terms bound the wall-normal velocity only in proportion to how complete the kernel
@@ -218,20 +218,30 @@ def impermeability(x, v, dt, feats, rows, cand, clearance_min):
     other, so that two faces of a corner do not both remove the same velocity, and the sweep over
     them is repeated ``GUARD_SWEEPS`` times, so that an acute wedge's two faces are both met.
     Only the near-wall ``rows`` (:func:`jaxfsi.sph.pairs.near_wall_rows`, padding = N) have
-    candidates ``cand`` (R, C); every other particle is left as it is.
+    candidates, ``n_slots`` each; the clearances are measured on the ``links`` (the slots that
+    hold a feature, :func:`jaxfsi.sph.pairs.wall_links`) and laid out by row and slot for the
+    sweeps, since in 3D one slot in six holds a feature and a feature's row is some 1.5 kB.
+    Every other particle is left as it is.
 
     Returns the corrected velocity (N, dim) and the :class:`Guard` record.
     """
     n, n_feat = x.shape[0], feats.kind.shape[0]
-    i = jnp.clip(rows, 0, n - 1)
-    feat_rows = jax.tree.map(lambda a: a[jnp.clip(cand, 0, n_feat - 1)], feats)
-    dist, normal, v_wall, valid = jax.vmap(jax.vmap(ierp.clearance, in_axes=(0, None)))(feat_rows,
-                                                                                        x[i])
-    valid = valid & (cand < n_feat) & (rows < n)[:, None]
-    v_row = v[i]
-    dvs = [jnp.zeros_like(v_row) for _ in range(cand.shape[1])]
+    feat_rows = jax.tree.map(lambda a: a[jnp.clip(links.feature, 0, n_feat - 1)], feats)
+    i = jnp.clip(links.particle, 0, n - 1)
+    per_link = jax.vmap(ierp.clearance)(feat_rows, x[i])
+    live = per_link[3] & (links.particle < n)
+    shape = (rows.shape[0], n_slots)
+
+    def by_slot(a, fill):
+        out = jnp.full(shape + a.shape[1:], fill, a.dtype)
+        return out.at[links.row, links.slot].set(a, mode="drop")  # padding links (row = R) drop
+
+    dist, normal, v_wall = (by_slot(a, 0) for a in per_link[:3])
+    valid = by_slot(live, False)
+    v_row = v[jnp.clip(rows, 0, n - 1)]
+    dvs = [jnp.zeros_like(v_row) for _ in range(n_slots)]
     for _ in range(GUARD_SWEEPS):
-        for c in range(cand.shape[1]):
+        for c in range(n_slots):
             u_n = jnp.sum((v_row - v_wall[:, c]) * normal[:, c], axis=-1)
             slowest = jnp.minimum(0.0, (dist[:, c] - clearance_min) / -dt)
             dv_n = jnp.where(valid[:, c] & (u_n < slowest), slowest - u_n, 0.0)

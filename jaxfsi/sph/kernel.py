@@ -37,6 +37,14 @@ def dw_dr(r, support: float, dim: int):
     return normalisation(dim, support) * (2.0 / support) * jnp.where(q < 1.0, inner, outer)
 
 
+def inner(a, b):
+    """a·b along the last axis, as a product and a sum. Under ``vmap`` ``jnp.dot`` of 3-vectors
+    becomes a batched ``dot_general``, which XLA's CPU backend runs as a matrix product of
+    contraction length 3, unfused and several times slower than this elementwise loop (the 3D
+    mirrored pairs spent a tenth of their time in such products)."""
+    return jnp.sum(a * b, axis=-1)
+
+
 def safe_norm(d):
     """|d| along the last axis and a distance safe to divide by (never 0), so that padded and self
     pairs carry no NaN into gradients (DESIGN.md §9)."""

@@ -125,7 +125,7 @@ def fluid_step(physics, model, state, nbrs) -> FluidStep:
     a_p, p_triple = isph.pressure_acceleration(p, density, fp, wp)
     v_new = jnp.where(fl.mask[:, None], v_star + dt * a_p, 0.0)
     if wp is not None:
-        v_new, guard = isph.impermeability(fl.x, v_new, dt, feats, rows, cand,
+        v_new, guard = isph.impermeability(fl.x, v_new, dt, feats, rows, links, cand.shape[1],
                                            fm.clearance.astype(dtype))
     x_new = fl.x + dt * v_new
 

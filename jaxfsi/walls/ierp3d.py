@@ -45,7 +45,7 @@ import math
 
 import jax.numpy as jnp
 
-from ..sph.kernel import safe_norm
+from ..sph.kernel import inner, safe_norm
 from .types import KIND_CONCAVE, KIND_CONVEX, KIND_NONE, KIND_POLYGON, MeshFeatures, MeshPhysics, MeshState
 
 #: Edges within this dihedral angle (rad) of π are flat: no edge term, faces split there.
@@ -352,13 +352,13 @@ def _face_weights(feat: MeshFeatures, y):
     """Barycentric weights (4,) of a point y in a face's plane over its corners, clamped into the
     face (a quad is split along its diagonal 0–2); linear, so rigid motions interpolate exactly."""
     c, n = feat.corners, feat.normal
-    second = feat.is_quad & (jnp.dot(jnp.cross(c[2] - c[0], y - c[0]), n) > 0.0)
+    second = feat.is_quad & (inner(jnp.cross(c[2] - c[0], y - c[0]), n) > 0.0)
     p, q, r = c[0], jnp.where(second, c[2], c[1]), jnp.where(second, c[3], c[2])
-    area = jnp.dot(jnp.cross(q - p, r - p), n)
+    area = inner(jnp.cross(q - p, r - p), n)
     area = jnp.where(jnp.abs(area) > 0.0, area, 1.0)
-    wp = jnp.maximum(jnp.dot(jnp.cross(q - y, r - y), n) / area, 0.0)
-    wq = jnp.maximum(jnp.dot(jnp.cross(r - y, p - y), n) / area, 0.0)
-    wr = jnp.maximum(jnp.dot(jnp.cross(p - y, q - y), n) / area, 0.0)
+    wp = jnp.maximum(inner(jnp.cross(q - y, r - y), n) / area, 0.0)
+    wq = jnp.maximum(inner(jnp.cross(r - y, p - y), n) / area, 0.0)
+    wr = jnp.maximum(inner(jnp.cross(p - y, q - y), n) / area, 0.0)
     total = wp + wq + wr
     total = jnp.where(total > 0.0, total, 1.0)
     wp, wq, wr = wp / total, wq / total, wr / total
@@ -368,16 +368,21 @@ def _face_weights(feat: MeshFeatures, y):
 
 def _edge_weights(feat: MeshFeatures, y):
     """Linear weights (4,) along an edge at the point of the edge nearest to y."""
-    f = jnp.clip(jnp.dot(y - feat.origin, feat.normal) / jnp.where(feat.length > 0, feat.length, 1.0),
+    f = jnp.clip(inner(y - feat.origin, feat.normal) / jnp.where(feat.length > 0, feat.length, 1.0),
                  0.0, 1.0)
     zero = jnp.zeros_like(f)
     return jnp.stack([1.0 - f, f, zero, zero])
 
 
+def _combine(weights, rows):
+    """Σ_c weights[c] rows[c]: a corner field (4, 3) at a point, elementwise (see ``inner``)."""
+    return jnp.sum(weights[:, None] * rows, axis=0)
+
+
 def _corner_weights(feat: MeshFeatures, y):
     """Interpolation weights over the corners at the point of the feature nearest to y."""
     vertex = jnp.array([1.0, 0.0, 0.0, 0.0], y.dtype)
-    on_face = y - jnp.dot(y - feat.origin, feat.normal) * feat.normal
+    on_face = y - inner(y - feat.origin, feat.normal) * feat.normal
     return jnp.where(feat.kind == KIND_POLYGON, _face_weights(feat, on_face),
                      jnp.where(feat.is_edge, _edge_weights(feat, y), vertex))
 
@@ -385,8 +390,8 @@ def _corner_weights(feat: MeshFeatures, y):
 def plane_pair(origin, normal, x_i, x_j):
     """Distances d_i, d_j (m) of a pair in front of a wall plane, whether both are in front, and
     d_i + d_j safe to divide by (the crossing point of x_i → M x_j divides the pair d_j : d_i)."""
-    d_i = jnp.dot(x_i - origin, normal)
-    d_j = jnp.dot(x_j - origin, normal)
+    d_i = inner(x_i - origin, normal)
+    d_j = inner(x_j - origin, normal)
     in_front = (d_i > 0.0) & (d_j > 0.0)
     return d_i, d_j, in_front, jnp.where(in_front, d_i + d_j, 1.0)
 
@@ -394,7 +399,7 @@ def plane_pair(origin, normal, x_i, x_j):
 def image(feat: MeshFeatures, x_j):
     """M x_j (m), the image of x_j under one feature's mirror: reflection in a face's plane,
     through an edge's line, or through a vertex (a single row of :class:`MeshFeatures`)."""
-    d_j = jnp.dot(x_j - feat.origin, feat.normal)
+    d_j = inner(x_j - feat.origin, feat.normal)
     along = feat.origin + d_j * feat.normal
     return jnp.where(feat.kind == KIND_POLYGON, x_j - 2.0 * d_j * feat.normal,
                      jnp.where(feat.is_edge, 2.0 * along - x_j, 2.0 * feat.origin - x_j))
@@ -406,11 +411,13 @@ def mirror(feat: MeshFeatures, x_i, x_j):
     face = feat.kind == KIND_POLYGON
     corner = (feat.kind == KIND_CONCAVE) | (feat.kind == KIND_CONVEX)
 
-    d_i, d_j, in_front, denom = plane_pair(feat.origin, feat.normal, x_i, x_j)
+    d_i, d_j, in_front, _ = plane_pair(feat.origin, feat.normal, x_i, x_j)
     # Crossing point (faces) or midpoint (edges) of the pair against each bound, and each particle.
+    # Only their signs are tested, so each is kept as its numerator: the crossing point divides
+    # by d_i + d_j > 0 (wherever the weight is not zero), the midpoint by 2.
     rel_i = jnp.sum((x_i - feat.bound_point) * feat.bound_dir, -1)
     rel_j = jnp.sum((x_j - feat.bound_point) * feat.bound_dir, -1)
-    pair = jnp.where(face, (d_j * rel_i + d_i * rel_j) / denom, 0.5 * (rel_i + rel_j))
+    pair = jnp.where(face, d_j * rel_i + d_i * rel_j, rel_i + rel_j)
     # A face's slots 8–11 are alternatives of its slots 4–7: each particle passes either (the
     # region beside an inner saddle, see :func:`_inner_saddle_sides`).
     slot = jnp.arange(rel_i.shape[0])
@@ -434,8 +441,8 @@ def mirror(feat: MeshFeatures, x_i, x_j):
     # The wall's motion is taken at i's nearest point of the feature, once per (i, k) rather than
     # per pair: exact for rigid motions, first order in the kernel radius for deforming walls.
     cw = _corner_weights(feat, x_i)
-    v_wall = cw @ feat.vel
-    a_wall = cw @ feat.acc
+    v_wall = _combine(cw, feat.vel)
+    a_wall = _combine(cw, feat.acc)
     reflect_normal = jnp.where(face, feat.normal, 0.0)
     return weight, x_m, v_wall, a_wall, reflect_normal
 
@@ -446,7 +453,7 @@ def clearance(feat: MeshFeatures, x_i):
     along the normal); convex edges and vertices inside their wedge or cone (distance to the edge
     line or the vertex). Concave edges and vertices are covered by their faces."""
     face = feat.kind == KIND_POLYGON
-    d = jnp.dot(x_i - feat.origin, feat.normal)
+    d = inner(x_i - feat.origin, feat.normal)
     side = jnp.sum((x_i - feat.bound_point[:4]) * feat.bound_dir[:4], -1)
     projects_inside = face & jnp.all(~feat.side_on | (side >= 0.0))
 
@@ -459,7 +466,7 @@ def clearance(feat: MeshFeatures, x_i):
     # of its own: its convex edges are nearer everywhere
     in_region = (jnp.all(~(feat.bound_on & feat.bound_each & guard) | (rel > 0.0))
                  & jnp.all(~(feat.bound_on & guard) | feat.bound_each))
-    s = jnp.dot(x_i - feat.origin, feat.normal)
+    s = inner(x_i - feat.origin, feat.normal)
     on_edge = ~feat.is_edge | ((s >= 0.0) & (s <= feat.length))
     foot = jnp.where(feat.is_edge, feat.origin + s * feat.normal, feat.origin)
     r_vec = x_i - foot
@@ -468,13 +475,13 @@ def clearance(feat: MeshFeatures, x_i):
 
     distance = jnp.where(face, d, r)
     normal = jnp.where(face, feat.normal, r_vec / r_safe)
-    v_wall = _corner_weights(feat, x_i) @ feat.vel
+    v_wall = _combine(_corner_weights(feat, x_i), feat.vel)
     return distance, normal, v_wall, projects_inside | convex
 
 
 def nearest_point(feat: MeshFeatures, x_i):
     """The point of the feature nearest to x_i (clamped into a face): where eq. (25)'s force acts."""
-    return _corner_weights(feat, x_i) @ feat.corners
+    return _combine(_corner_weights(feat, x_i), feat.corners)
 
 
 def anchor_positions(walls: MeshState):
