@@ -246,6 +246,33 @@ def _small_tank():
     return jf.scenes.hydrostatic(dim=3, depth=0.05, width=0.05, dx=0.01)
 
 
+def test_image_distance_is_that_of_the_image():
+    """``ierp3d.image_distance_sq`` (the ghost-packing test's |x_i − M x_j|², formed without the
+    image) equals the distance to ``ierp3d.image`` for every feature of a convex block (faces,
+    convex edges, the vertex) and of a rotated open box (concave edges along no axis, rim edges),
+    to round-off (1e-12 of the support²)."""
+    from jaxfsi.walls import ierp3d
+
+    o = (0.0, 0.0, 0.0)
+    block = _mesh([((o, (-R, 0, 0), (-R, -R, 0), (0, -R, 0)), (0, 0, 1)),
+                   ((o, (-R, 0, 0), (-R, 0, -R), (0, 0, -R)), (0, 1, 0)),
+                   ((o, (0, -R, 0), (0, -R, -R), (0, 0, -R)), (1, 0, 0))])
+    tilt = jnp.asarray(np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))[0])
+    box = open_box((0.0, 0.0, 0.0), (0.05, 0.04, 0.03))
+    box = Mesh(vertices=tuple(tuple(float(c) for c in tilt @ jnp.asarray(v)) for v in box.vertices),
+               faces=box.faces)
+    rng = np.random.default_rng(0)
+    for mesh in (block, box):
+        feats = _features(mesh)
+        n_feat = feats.kind.shape[0]
+        x_i = jnp.asarray(rng.uniform(-R, R, (n_feat, 3)))
+        x_j = x_i[:, None, :] + jnp.asarray(rng.uniform(-H, H, (n_feat, 40, 3)))
+        got = jax.vmap(jax.vmap(ierp3d.image_distance_sq, in_axes=(None, None, 0)))(feats, x_i, x_j)
+        x_m = jax.vmap(jax.vmap(ierp3d.image, in_axes=(None, 0)))(feats, x_j)
+        want = jnp.sum((x_i[:, None, :] - x_m) ** 2, axis=-1)
+        assert float(jnp.max(jnp.abs(got - want))) < 1e-12 * H**2
+
+
 def test_3d_input_checks_name_the_field_and_the_fix():
     scene = _small_tank()
     shifted = dataclasses.replace(scene.fluid, blocks=(jf.FluidBlock((-0.003, 0.0, 0.0),

@@ -24,31 +24,35 @@ def normalisation(dim: int, support: float) -> float:
 def w(r, support: float, dim: int):
     """W(r) (m⁻ᵈⁱᵐ) at distance ``r`` ≥ 0 (m); zero beyond ``support``."""
     q = 2.0 * r / support
-    inner = 1.0 - 1.5 * q**2 + 0.75 * q**3
-    outer = 0.25 * jnp.maximum(2.0 - q, 0.0) ** 3
-    return normalisation(dim, support) * jnp.where(q < 1.0, inner, outer)
+    core = 1.0 - 1.5 * q**2 + 0.75 * q**3
+    rim = 0.25 * jnp.maximum(2.0 - q, 0.0) ** 3
+    return normalisation(dim, support) * jnp.where(q < 1.0, core, rim)
 
 
 def dw_dr(r, support: float, dim: int):
     """dW/dr (m⁻ᵈⁱᵐ⁻¹), ≤ 0, zero at r = 0 and beyond ``support``."""
     q = 2.0 * r / support
-    inner = -3.0 * q + 2.25 * q**2
-    outer = -0.75 * jnp.maximum(2.0 - q, 0.0) ** 2
-    return normalisation(dim, support) * (2.0 / support) * jnp.where(q < 1.0, inner, outer)
+    core = -3.0 * q + 2.25 * q**2
+    rim = -0.75 * jnp.maximum(2.0 - q, 0.0) ** 2
+    return normalisation(dim, support) * (2.0 / support) * jnp.where(q < 1.0, core, rim)
 
 
 def inner(a, b):
-    """a·b along the last axis, as a product and a sum. Under ``vmap`` ``jnp.dot`` of 3-vectors
-    becomes a batched ``dot_general``, which XLA's CPU backend runs as a matrix product of
-    contraction length 3, unfused and several times slower than this elementwise loop (the 3D
-    mirrored pairs spent a tenth of their time in such products)."""
-    return jnp.sum(a * b, axis=-1)
+    """a·b along the last axis (broadcasting), written out component by component. Under ``vmap``
+    ``jnp.dot`` of 3-vectors becomes a batched ``dot_general``, which XLA's CPU backend runs as an
+    unfused matrix product of contraction length 3, and a ``sum`` is a reduction, which XLA does
+    not fuse into the reduction that consumes it: the 3D mirror's 12 bound tests per triple were
+    kept in memory (143 MB at 10k particles). Products and sums fuse into their consumer."""
+    out = a[..., 0] * b[..., 0]
+    for c in range(1, max(a.shape[-1], b.shape[-1])):
+        out = out + a[..., c] * b[..., c]
+    return out
 
 
 def safe_norm(d):
     """|d| along the last axis and a distance safe to divide by (never 0), so that padded and self
     pairs carry no NaN into gradients (DESIGN.md §9)."""
-    sq = jnp.sum(d * d, axis=-1)
+    sq = inner(d, d)
     positive = sq > 0.0
     r = jnp.sqrt(jnp.where(positive, sq, 1.0))
     return jnp.where(positive, r, 0.0), jnp.where(positive, r, 1.0)

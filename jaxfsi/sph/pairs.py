@@ -166,7 +166,7 @@ def support_neighbours(x, mask, idx, support: float, n_slots: int):
     j = jnp.clip(idx, 0, n - 1)
     d = x[:, None, :] - x[j]
     inside = ((idx < n) & mask[j] & mask[:, None]
-              & (jnp.sum(d * d, axis=-1) < jnp.asarray(support, x.dtype) ** 2))
+              & (kernel.inner(d, d) < jnp.asarray(support, x.dtype) ** 2))
     return _pack(idx, inside, n_slots, n)
 
 
@@ -200,15 +200,15 @@ def _ghosts_in_support(x, i, j, ok, feat_rows, support: float, n_slots: int):
     slots and whether some link had more (PPE_SLOTS_OVERFLOW). Every triple left out has a
     kernel weight of exactly zero, so the operators are unchanged. The test keeps a slack of
     0.1 % of the support plus a few ulps of the coordinates, so that a triple the kernel still
-    weights is kept however the compiler rounds the image here and in :func:`ierp.mirror`."""
+    weights is kept however the distance is rounded here (from
+    :func:`~jaxfsi.walls.ierp3d.image_distance_sq`, without the image) and in the kernel."""
     from ..walls import ierp3d  # packing is 3D only (mirror_slots)
 
     x_i = x[i]
-    x_m = jax.vmap(jax.vmap(ierp3d.image, in_axes=(None, 0)))(feat_rows, x[j])
-    d = x_i[:, None, :] - x_m
+    r_sq = jax.vmap(jax.vmap(ierp3d.image_distance_sq, in_axes=(None, None, 0)))(feat_rows, x_i, x[j])
     ulps = 64.0 * jnp.finfo(x.dtype).eps * jnp.max(jnp.abs(x_i), axis=-1)
     reach = 1.001 * jnp.asarray(support, x.dtype) + ulps
-    near = ok & (jnp.sum(d * d, axis=-1) < (reach**2)[:, None])
+    near = ok & (r_sq < (reach**2)[:, None])
     k = j.shape[1]
     col, too_many = _pack(jnp.broadcast_to(jnp.arange(k, dtype=j.dtype), j.shape), near, n_slots, k)
     return jnp.take_along_axis(j, jnp.clip(col, 0, k - 1), axis=1), col < k, col, too_many

@@ -300,7 +300,7 @@ def _inner_saddle_sides(walls: MeshState, normal, owner, t, e_concave, e_convex,
     n_e = t.shape[0]
     n_v = walls.vertex_edges.shape[0]
     edges = walls.edges
-    inner = v_saddle & (jnp.sum(ve_ok & e_concave[vk], 1) == 1) & (jnp.sum(ve_ok & e_convex[vk], 1) == 2)
+    is_inner = v_saddle & (jnp.sum(ve_ok & e_concave[vk], 1) == 1) & (jnp.sum(ve_ok & e_convex[vk], 1) == 2)
     concave_at = jnp.take_along_axis(vk, jnp.argmax(ve_ok & e_concave[vk], 1)[:, None], 1)[:, 0]
     first_convex = jnp.take_along_axis(vk, jnp.argmax(ve_ok & e_convex[vk], 1)[:, None], 1)[:, 0]
     n_a, n_b = normal[owner[concave_at, 0]], normal[owner[concave_at, 1]]
@@ -311,7 +311,7 @@ def _inner_saddle_sides(walls: MeshState, normal, owner, t, e_concave, e_convex,
         cur, v = jnp.arange(n_e), edges[:, end]
         alive, found, arrived = e_convex, jnp.full(n_e, -1), jnp.zeros(n_e, bool)
         for _ in range(CHAIN_EDGES):
-            hit = alive & inner[v]
+            hit = alive & is_inner[v]
             found = jnp.where(hit, v, found)
             arrived = jnp.where(hit, cur == first_convex[v], arrived)
             cand = vk[v]
@@ -332,7 +332,7 @@ def _inner_saddle_sides(walls: MeshState, normal, owner, t, e_concave, e_convex,
     fk = jnp.clip(fe, 0, n_e - 1)
     corner = walls.faces
     on_chain = (fe >= 0) & e_convex[fk] & (saddle[fk] >= 0)
-    at_corner = (fe >= 0) & inner[corner]
+    at_corner = (fe >= 0) & is_inner[corner]
     v_at = jnp.where(on_chain, saddle[fk], jnp.where(at_corner, corner, 0))
     v_at = jnp.clip(v_at, 0, n_v - 1)
     # faces of the plane C: normal across both of the concave edge's faces'
@@ -405,6 +405,67 @@ def image(feat: MeshFeatures, x_j):
                      jnp.where(feat.is_edge, 2.0 * along - x_j, 2.0 * feat.origin - x_j))
 
 
+def image_distance_sq(feat: MeshFeatures, x_i, x_j):
+    """|x_i − M x_j|² (m²) without forming the image, from a = x_i − o (once per link) and
+    Δ = x_j − x_i, the small quantities: a face (unit normal n) gives |Δ|² + 4 d_i d_j with
+    d = (· − o)·n; an edge (unit direction t) |2 a⊥ + Δ − 2 (Δ·t) t|², a⊥ the part of a normal
+    to t; a vertex |2a + Δ|². Written out component by component, it fuses into the test that reads it, where
+    the image itself was kept in memory for every neighbour slot of every link."""
+    a = x_i - feat.origin
+    delta = x_j - x_i
+    n = feat.normal
+    d_i = inner(a, n)
+    face = inner(delta, delta) + 4.0 * d_i * (d_i + inner(delta, n))
+    twice_a = 2.0 * jnp.where(feat.is_edge, a - d_i * n, a)  # d_i is a·t for an edge
+    along = jnp.where(feat.is_edge, 2.0 * inner(delta, n), 0.0)
+    rest = sum((twice_a[..., c] + delta[..., c] - along * n[c]) ** 2 for c in range(a.shape[-1]))
+    return jnp.where(feat.kind == KIND_POLYGON, face, rest)
+
+
+def _in_region(feat: MeshFeatures, d_i, x_i, x_j):
+    """Whether the pair (x_i, x_j) passes every bound of one feature's region, d_i (m) the
+    distance of x_i in front of the feature's plane.
+
+    A bound (point p, direction u) tests where ``bound_each`` that each particle lies in its
+    half-space; else, at a vertex, that both lie on one side of it; else that the pair's crossing
+    point with a face's plane (the line x_i → M x_j divides the pair d_j : d_i) or its midpoint,
+    for an edge, lies in the half-space. Each test is the sign of an affine function of
+    Δ = x_j − x_i, value = Δ·g + h, whose coefficients depend on i alone, so that a link computes
+    them once for all its neighbours. With rel_i = (x_i − p)·u, rel_j = rel_i + Δ·u and
+    d_j = d_i + Δ·n:
+
+    * x_j in the half-space, or on i's side of it: rel_j (g = u, h = rel_i);
+    * the crossing point, d_j rel_i + d_i rel_j (its numerator: d_i + d_j > 0 wherever the weight
+      is not zero) = Δ·(rel_i n + d_i u) + 2 d_i rel_i;
+    * the midpoint, rel_i + rel_j (twice it) = Δ·u + 2 rel_i.
+
+    Two coplanar faces split along a shared side test it with opposite directions from the same
+    point, so their values are exact negatives and a crossing point on the side goes to exactly
+    one of them. A face's slots 8–11 are alternatives of its slots 4–7: each particle passes
+    either (the region beside an inner saddle, see :func:`_inner_saddle_sides`)."""
+    face = feat.kind == KIND_POLYGON
+    vertex = ~face & ~feat.is_edge
+    each, closed, on = feat.bound_each, feat.bound_closed, feat.bound_on
+    rel_i = inner(x_i - feat.bound_point, feat.bound_dir)
+    crossing = face & ~each
+    g = jnp.where(crossing[:, None], rel_i[:, None] * feat.normal + d_i * feat.bound_dir, feat.bound_dir)
+    h = jnp.where(each | vertex, rel_i, 2.0 * jnp.where(crossing, d_i * rel_i, rel_i))
+    # i's own tests, once per link: a half-space bound i fails (with its alternative) fails the
+    # whole link; a vertex's one-side test passes where j passes as i does
+    i_passes = passes(rel_i, closed)
+    alt_on = face & each[4:8] & on[8:12]  # slots 4–7 whose alternative is in use
+    i_each = i_passes.at[4:8].set(i_passes[4:8] | (alt_on & i_passes[8:12]))
+    slot = jnp.arange(rel_i.shape[0])
+    skip = ~on | (face & (slot >= 8) & (slot < 12))
+    link_ok = jnp.all(skip | ~each | i_each)
+    flip = vertex & ~each & ~i_passes
+
+    j_passes = passes(inner(x_j - x_i, g) + h, closed) ^ flip
+    grouped = j_passes[4:8] | (alt_on & j_passes[8:12])
+    return (link_ok & jnp.all(skip[:4] | j_passes[:4]) & jnp.all(skip[4:8] | grouped)
+            & jnp.all(skip[8:] | j_passes[8:]))
+
+
 def mirror(feat: MeshFeatures, x_i, x_j):
     """Mirror of neighbour j for one feature (a single row of :class:`MeshFeatures`); the same
     returns as :func:`jaxfsi.walls.ierp.mirror`."""
@@ -412,28 +473,7 @@ def mirror(feat: MeshFeatures, x_i, x_j):
     corner = (feat.kind == KIND_CONCAVE) | (feat.kind == KIND_CONVEX)
 
     d_i, d_j, in_front, _ = plane_pair(feat.origin, feat.normal, x_i, x_j)
-    # Crossing point (faces) or midpoint (edges) of the pair against each bound, and each particle.
-    # Only their signs are tested, so each is kept as its numerator: the crossing point divides
-    # by d_i + d_j > 0 (wherever the weight is not zero), the midpoint by 2.
-    rel_i = jnp.sum((x_i - feat.bound_point) * feat.bound_dir, -1)
-    rel_j = jnp.sum((x_j - feat.bound_point) * feat.bound_dir, -1)
-    pair = jnp.where(face, d_j * rel_i + d_i * rel_j, rel_i + rel_j)
-    # A face's slots 8–11 are alternatives of its slots 4–7: each particle passes either (the
-    # region beside an inner saddle, see :func:`_inner_saddle_sides`).
-    slot = jnp.arange(rel_i.shape[0])
-    alternative = face & (slot >= 8) & (slot < 12)
-    grouped = face & (slot >= 4) & (slot < 8)
-
-    def each(rel):
-        ok_p = passes(rel, feat.bound_closed)
-        return ok_p | (grouped & jnp.roll(feat.bound_on & ok_p, -4))
-
-    # a vertex's pair bound: both particles on one side
-    vertex = ~face & ~feat.is_edge
-    one_side = passes(rel_i, feat.bound_closed) == passes(rel_j, feat.bound_closed)
-    ok = jnp.where(feat.bound_each, each(rel_i) & each(rel_j),
-                   jnp.where(vertex, one_side, passes(pair, feat.bound_closed)))
-    inside = jnp.all(~feat.bound_on | alternative | ok)
+    inside = _in_region(feat, d_i, x_i, x_j)
 
     weight = jnp.where(face, jnp.where(in_front & inside, 1.0, 0.0),
                        jnp.where(corner & inside, feat.weight, 0.0))
