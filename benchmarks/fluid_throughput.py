@@ -7,7 +7,9 @@ memory is its own):
 * compile time: ``eqx.filter_jit(...).lower(...).compile()`` of a chunk of ``--steps`` steps, timed apart;
 * run time per step: the median over ``--repeats`` timed chunks (after one untimed warm-up chunk), each chunk
   going on from the last, so the timings cover the first (1 + repeats) · steps steps after the release;
-* particle-steps per second, CG iterations per step (every step of the timed chunks), peak resident memory;
+* particle-steps per second, CG iterations per step (every step of the timed chunks), peak resident memory,
+  also per particle above the child's own baseline (the interpreter once jax and jaxfsi are
+  imported), and bytes per particle of the state's arrays by part and of XLA's temporaries;
 * a size whose neighbour or candidate list overflowed is timed again with larger capacities;
 
 then the exponent b of the fit time per step ∝ N^b over the sizes.
@@ -15,9 +17,10 @@ then the exponent b of the fit time per step ∝ N^b over the sizes.
     python benchmarks/fluid_throughput.py               # about 2.5k, 10k and 40k particles
     python benchmarks/fluid_throughput.py --quick       # the first two
     python benchmarks/fluid_throughput.py --sizes 1000,4000
-    python benchmarks/fluid_throughput.py --dim 3       # 3D sizes (once dam_break(dim=3) exists)
+    python benchmarks/fluid_throughput.py --dim 3       # 3D: about 10k and 40k particles
+    python benchmarks/fluid_throughput.py --dim 3 --device gpu --sizes 40000,100000,200000
 
-Writes ``benchmarks/results/fluid_throughput[_3d].json`` and prints a markdown table with the machine.
+Writes ``benchmarks/results/fluid_throughput[_3d][_gpu].json`` and prints a markdown table with the machine.
 """
 
 from __future__ import annotations
@@ -55,16 +58,57 @@ PROBE_ACROSS = 4
 
 
 def machine() -> dict:
-    """Platform, cores, versions and the load other processes put on the machine (1-min average)."""
+    """Platform, cores, versions, the device the runs use and the load other processes put on the
+    machine (1-min average)."""
+    device = jax.config.jax_default_device or jax.devices()[0]
     return dict(platform=platform.platform(), processor=platform.processor() or platform.machine(),
                 cpus=os.cpu_count(), python=platform.python_version(), jax=jax.__version__,
-                backend=jax.default_backend(), device=str(jax.devices()[0]),
-                load_average_1min=os.getloadavg()[0])
+                backend=device.platform, device=str(device), load_average_1min=os.getloadavg()[0])
+
+
+def use_device(kind: str) -> None:
+    """Put every array of the runs on the first device of ``kind`` ("cpu" or "gpu"): the same
+    program, nothing else changed. Exits with a message where jax has no such device."""
+    try:
+        device = jax.devices(kind)[0]
+    except RuntimeError as e:
+        raise SystemExit(f"--device {kind}: jax sees no {kind} here ({e}); install jax with its "
+                         "GPU plugin (e.g. pip install 'jax[cuda13]') or run with --device cpu") from None
+    jax.config.update("jax_default_device", device)
 
 
 def peak_rss_mb() -> float:
-    """Peak resident memory of this process so far (MiB; Linux reports ru_maxrss in KiB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """Peak resident memory of this process so far (MiB): Linux's VmHWM, which starts afresh at
+    exec, where ``ru_maxrss`` keeps the parent's resident size at the fork (the parent holds a
+    built scene when it starts each size's interpreter); ``ru_maxrss`` elsewhere."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / (1024.0 if sys.platform == "darwin" else 1.0)
+    return kib / 1024.0
+
+
+#: Peak resident memory once jax and jaxfsi are imported (MiB): each size, in its own interpreter,
+#: is measured above it.
+IMPORTED_RSS_MB = peak_rss_mb()
+
+
+def state_bytes(state) -> dict:
+    """Bytes of the state's arrays by part (``fluid.x``, ``nbrs.idx``, ...; parts under 1 kB summed
+    as ``other``)."""
+    parts = {}
+    for path, leaf in jax.tree_util.tree_flatten_with_path(state)[0]:
+        if not hasattr(leaf, "nbytes"):
+            continue
+        name = ".".join(str(getattr(k, "name", getattr(k, "key", k))) for k in path[:2])
+        parts[name] = parts.get(name, 0) + int(leaf.nbytes)
+    small = sum(b for b in parts.values() if b < 1024)
+    out = {k: b for k, b in sorted(parts.items(), key=lambda kv: -kv[1]) if b >= 1024}
+    return dict(out, other=small) if small else out
 
 
 def dam_break(dim: int, across: int):
@@ -109,6 +153,7 @@ def time_chunks(scene, steps: int, repeats: int) -> dict:
     t0 = time.perf_counter()
     compiled = eqx.filter_jit(chunk).lower(physics, model, state, steps).compile()
     compile_s = time.perf_counter() - t0
+    analysis = compiled.compiled.memory_analysis()  # the jax.stages.Compiled inside equinox's
     state, _ = jax.block_until_ready(compiled(physics, model, state, steps))
     times, cg = [], []
     for _ in range(repeats):
@@ -118,13 +163,17 @@ def time_chunks(scene, steps: int, repeats: int) -> dict:
         cg.extend(np.asarray(iterations).tolist())
     n = int(np.sum(np.asarray(state.fluid.mask)))
     s_per_step = statistics.median(times) / steps
-    memory = jax.devices()[0].memory_stats() or {}
+    memory = next(iter(state.fluid.x.devices())).memory_stats() or {}
     return dict(
         dim=scene.dim, dx=scene.fluid.dx, particles=n, dt=scene.dt, steps_per_chunk=steps, repeats=repeats,
         steps_timed=steps * repeats, t_end=float(state.t), build_s=build_s, compile_s=compile_s,
         chunk_s=times, s_per_step=s_per_step, particle_steps_per_s=n / s_per_step,
         cg_iterations_per_step=float(np.mean(cg)), cg_iterations_max=int(np.max(cg)),
-        peak_rss_mb=peak_rss_mb(), device_peak_bytes=memory.get("peak_bytes_in_use"),
+        peak_rss_mb=peak_rss_mb(), baseline_rss_mb=IMPORTED_RSS_MB,
+        rss_kb_per_particle=(peak_rss_mb() - IMPORTED_RSS_MB) * 1024.0 / n,
+        state_bytes_per_particle={k: b / n for k, b in state_bytes(state).items()},
+        xla_temp_bytes_per_particle=None if analysis is None else analysis.temp_size_in_bytes / n,
+        device_peak_bytes=memory.get("peak_bytes_in_use"),
         errors=jf.ErrorBit(int(state.errors)),
     )
 
@@ -139,10 +188,10 @@ def measure(dim: int, across: int, steps: int, repeats: int) -> dict:
     return dict(row, across=across, capacity_growth=growth, errors=row["errors"].name)
 
 
-def measure_in_subprocess(dim: int, across: int, steps: int, repeats: int) -> dict:
+def measure_in_subprocess(dim: int, across: int, steps: int, repeats: int, device: str) -> dict:
     """:func:`measure` in a fresh interpreter, so that the peak memory and the compile are this size's."""
     cmd = [sys.executable, __file__, "--one", str(across), "--dim", str(dim), "--steps", str(steps),
-           "--repeats", str(repeats)]
+           "--repeats", str(repeats), "--device", device]
     done = subprocess.run(cmd, check=True, capture_output=True, text=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -159,12 +208,12 @@ def fitted_exponent(rows: list[dict]) -> float | None:
 def table(rows: list[dict]) -> str:
     """The markdown table of the sizes."""
     head = ("particles", "across L", "compile s", "ms / step", "particle-steps/s", "CG it. / step",
-            "peak RSS MiB", "errors")
+            "peak RSS MiB", "kB / particle", "errors")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         lines.append(f"| {r['particles']} | {r['across']} | {r['compile_s']:.1f} | {1e3 * r['s_per_step']:.1f} "
                      f"| {r['particle_steps_per_s']:.3g} | {r['cg_iterations_per_step']:.0f} "
-                     f"| {r['peak_rss_mb']:.0f} | {r['errors']} |")
+                     f"| {r['peak_rss_mb']:.0f} | {r['rss_kb_per_particle']:.0f} | {r['errors']} |")
     return "\n".join(lines)
 
 
@@ -175,12 +224,15 @@ def parse_args(argv=None):
     p.add_argument("--sizes", default=None, help="comma-separated target particle counts, e.g. 2500,10000")
     p.add_argument("--steps", type=int, default=20, help="steps per timed chunk")
     p.add_argument("--repeats", type=int, default=3, help="timed chunks per size (median taken)")
+    p.add_argument("--device", choices=("cpu", "gpu"), default="cpu",
+                   help="where the runs go: the same program on the first CPU or GPU device")
     p.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)  # child: one size, JSON out
     return p.parse_args(argv)
 
 
 def main(argv=None):
     args = parse_args(argv)
+    use_device(args.device)
     if args.one is not None:
         print(json.dumps(measure(args.dim, args.one, args.steps, args.repeats)))
         return
@@ -200,7 +252,7 @@ def main(argv=None):
         load = os.getloadavg()[0]
         print(f"[fluid_throughput] dim={args.dim} target {target} particles: {across} across L "
               f"(load average before: {load:.1f})", flush=True)
-        row = measure_in_subprocess(args.dim, across, args.steps, args.repeats)
+        row = measure_in_subprocess(args.dim, across, args.steps, args.repeats, args.device)
         row["load_average_before"] = load
         rows.append(row)
         print(f"  {row['particles']} particles: compile {row['compile_s']:.1f} s, "
@@ -217,7 +269,8 @@ def main(argv=None):
     print(md)
     print(f"\ntime per step ~ N^b, b = {fit}\nmachine: {machine_line}")
     RESULTS.mkdir(parents=True, exist_ok=True)
-    out = RESULTS / ("fluid_throughput.json" if args.dim == 2 else "fluid_throughput_3d.json")
+    out = RESULTS / ("fluid_throughput" + ("_3d" if args.dim == 3 else "")
+                     + ("_gpu" if args.device == "gpu" else "") + ".json")
     out.write_text(json.dumps({
         "command": "python benchmarks/fluid_throughput.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "scene": f"jf.scenes.dam_break(dim={args.dim}, width={WIDTH}, dx=width/across)",
