@@ -409,8 +409,8 @@ def image_distance_sq(feat: MeshFeatures, x_i, x_j):
     """|x_i − M x_j|² (m²) without forming the image, from a = x_i − o (once per link) and
     Δ = x_j − x_i, the small quantities: a face (unit normal n) gives |Δ|² + 4 d_i d_j with
     d = (· − o)·n; an edge (unit direction t) |2 a⊥ + Δ − 2 (Δ·t) t|², a⊥ the part of a normal
-    to t; a vertex |2a + Δ|². Written out component by component, it fuses into the test that reads it, where
-    the image itself was kept in memory for every neighbour slot of every link."""
+    to t; a vertex |2a + Δ|². Written out component by component, it fuses into the test that
+    reads it, where the image itself was kept in memory for every neighbour slot of every link."""
     a = x_i - feat.origin
     delta = x_j - x_i
     n = feat.normal
