@@ -164,13 +164,14 @@ def time_chunks(scene, steps: int, repeats: int) -> dict:
     n = int(np.sum(np.asarray(state.fluid.mask)))
     s_per_step = statistics.median(times) / steps
     memory = next(iter(state.fluid.x.devices())).memory_stats() or {}
+    peak_rss = peak_rss_mb()
     return dict(
         dim=scene.dim, dx=scene.fluid.dx, particles=n, dt=scene.dt, steps_per_chunk=steps, repeats=repeats,
         steps_timed=steps * repeats, t_end=float(state.t), build_s=build_s, compile_s=compile_s,
         chunk_s=times, s_per_step=s_per_step, particle_steps_per_s=n / s_per_step,
         cg_iterations_per_step=float(np.mean(cg)), cg_iterations_max=int(np.max(cg)),
-        peak_rss_mb=peak_rss_mb(), baseline_rss_mb=IMPORTED_RSS_MB,
-        rss_kb_per_particle=(peak_rss_mb() - IMPORTED_RSS_MB) * 1024.0 / n,
+        peak_rss_mb=peak_rss, baseline_rss_mb=IMPORTED_RSS_MB,
+        rss_kb_per_particle=(peak_rss - IMPORTED_RSS_MB) * 1024.0 / n,
         state_bytes_per_particle={k: b / n for k, b in state_bytes(state).items()},
         xla_temp_bytes_per_particle=None if analysis is None else analysis.temp_size_in_bytes / n,
         device_peak_bytes=memory.get("peak_bytes_in_use"),

@@ -228,16 +228,15 @@ def impermeability(x, v, dt, feats, rows, links: WallLinks, n_slots: int, cleara
     n, n_feat = x.shape[0], feats.kind.shape[0]
     feat_rows = jax.tree.map(lambda a: a[jnp.clip(links.feature, 0, n_feat - 1)], feats)
     i = jnp.clip(links.particle, 0, n - 1)
-    per_link = jax.vmap(ierp.clearance)(feat_rows, x[i])
-    live = per_link[3] & (links.particle < n)
+    dist, normal, v_wall, valid = jax.vmap(ierp.clearance)(feat_rows, x[i])
     shape = (rows.shape[0], n_slots)
 
     def by_slot(a, fill):
         out = jnp.full(shape + a.shape[1:], fill, a.dtype)
         return out.at[links.row, links.slot].set(a, mode="drop")  # padding links (row = R) drop
 
-    dist, normal, v_wall = (by_slot(a, 0) for a in per_link[:3])
-    valid = by_slot(live, False)
+    dist, normal, v_wall = (by_slot(a, 0) for a in (dist, normal, v_wall))
+    valid = by_slot(valid & (links.particle < n), False)
     v_row = v[jnp.clip(rows, 0, n - 1)]
     dvs = [jnp.zeros_like(v_row) for _ in range(n_slots)]
     for _ in range(GUARD_SWEEPS):

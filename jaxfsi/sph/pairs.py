@@ -205,7 +205,8 @@ def _ghosts_in_support(x, i, j, ok, feat_rows, support: float, n_slots: int):
     from ..walls import ierp3d  # packing is 3D only (mirror_slots)
 
     x_i = x[i]
-    r_sq = jax.vmap(jax.vmap(ierp3d.image_distance_sq, in_axes=(None, None, 0)))(feat_rows, x_i, x[j])
+    distance_sq = jax.vmap(ierp3d.image_distance_sq, in_axes=(None, None, 0))
+    r_sq = jax.vmap(distance_sq)(feat_rows, x_i, x[j])
     ulps = 64.0 * jnp.finfo(x.dtype).eps * jnp.max(jnp.abs(x_i), axis=-1)
     reach = 1.001 * jnp.asarray(support, x.dtype) + ulps
     near = ok & (r_sq < (reach**2)[:, None])

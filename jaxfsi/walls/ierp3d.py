@@ -375,7 +375,8 @@ def _edge_weights(feat: MeshFeatures, y):
 
 
 def _combine(weights, rows):
-    """Σ_c weights[c] rows[c]: a corner field (4, 3) at a point, elementwise (see ``inner``)."""
+    """Σ_c weights[c] rows[c]: a corner field (4, 3) at a point, as products and a sum rather than
+    ``@``, which under ``vmap`` over the links becomes an unfused ``dot_general`` (see ``inner``)."""
     return jnp.sum(weights[:, None] * rows, axis=0)
 
 
