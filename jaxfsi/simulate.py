@@ -35,16 +35,26 @@ def scan_steps(advance, carry, n_steps: int, *, checkpoint: bool = False):
     a caller accumulates over the steps), as one ``lax.scan``; with ``checkpoint``, as ⌈√n⌉
     checkpointed chunks of ⌈√n⌉ steps (see :func:`simulate`). The last chunk's surplus steps are
     skipped by ``cond``, as in :func:`simulate_first`, rather than run by a second scan of the
-    remainder, which would compile the step a second time."""
+    remainder, which would compile the step a second time.
+
+    Each step inside a chunk is checkpointed too, so the backward pass of a chunk keeps only its
+    steps' states (and CG solutions) and recomputes one step's intermediates at a time, instead
+    of stacking every intermediate of ⌈√n⌉ steps (about 40 MB a step at 2,500 particles in 2D).
+    It costs one more evaluation of the step without its solves, and saves more than that in
+    memory traffic: over 200 steps of 2,500 particles the gradient took 22 % less time and its
+    memory above the forward run's fell from 1.3 GB to 0.4 GB (``benchmarks/grad_cost.py``)."""
     if not (checkpoint and n_steps > 1):
         return jax.lax.scan(lambda c, _: (advance(c), None), carry, None, length=n_steps)[0]
     chunk = math.isqrt(n_steps - 1) + 1
     n_chunks = -(-n_steps // chunk)
+    # prevent_cse=False: inside a scan the loop already keeps XLA from merging the recomputation
+    # into the forward pass (jax.checkpoint's documentation)
+    one_step = jax.checkpoint(advance, policy=save_solutions, prevent_cse=False)
 
     @functools.partial(jax.checkpoint, policy=save_solutions)
     def run_chunk(c, first):
         def body(c, k):
-            return jax.lax.cond(first + k < n_steps, advance, lambda c: c, c), None
+            return jax.lax.cond(first + k < n_steps, one_step, lambda c: c, c), None
 
         return jax.lax.scan(body, c, jnp.arange(chunk))[0]
 

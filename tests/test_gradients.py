@@ -106,6 +106,12 @@ CASES = {
                                 _sub(FRAME, "E", "sigma_y")),
     "portal_frame_plastic": Case(lambda: jf.scenes.portal_frame(steps=10), (2, 10), "load_factor",
                                  _sub(FRAME, "E", "sigma_y"), central=(("sigma_y", 0, 1e-6, 1e-5),)),
+    # a tilted beam dropped on the floor: its low end strikes in the third step, and by step 20
+    # its centre falls at 1.30 m/s (from 2), the rest turned into rotation; d(vy)/de was NaN by
+    # reverse mode (√ of a zero discriminant in the impulses' scaling), forward mode was right
+    "beam_drop_contact": Case(lambda: jf.scenes.beam_drop(tilt=0.05, duration=0.01), (20,), "vy",
+                              {"restitution": lambda m: m.frame.contact.restitution, "rho": FRAME["rho"]},
+                              central=(("restitution", 0, 1e-4, 1e-5),)),
     # the first hinges form at step 44
     "two_story_frame_dynamic": Case(lambda: jf.scenes.two_story_frame(duration=0.12), (60,), "roof_dx", FRAME),
 }
@@ -202,11 +208,12 @@ def test_reverse_equals_forward(name):
 
 def test_checkpointed_backward_pass_does_not_redo_the_solves(monkeypatch):
     """``scan_steps(checkpoint=True)`` keeps each step's CG solution (``cg.save_solutions``), so
-    the backward pass recomputes a chunk's steps without their CG loops. A step with one CG
-    solve: the lowered gradient of its checkpointed run has seven loops (forward: the chunks,
-    a chunk's steps, the solve; backward: the chunks, the recomputed steps, their reversal, the
-    transposed solve), eight when nothing is saved (the solve recomputed too). The gradient is
-    the same either way."""
+    the backward pass recomputes a chunk's steps, and then each step again, without their CG
+    loops. A step with one CG solve: the lowered gradient of its checkpointed run has seven
+    loops (forward: the chunks, a chunk's steps, the solve; backward: the chunks, the recomputed
+    steps, their reversal, the transposed solve), nine when nothing is saved (the solve
+    recomputed with the chunk's steps and again with each step's). The gradient is the same
+    either way."""
     import re
     import sys
 
@@ -229,5 +236,5 @@ def test_checkpointed_backward_pass_does_not_redo_the_solves(monkeypatch):
 
     saving = (loops(), grad(3.0))
     monkeypatch.setattr(sys.modules["jaxfsi.simulate"], "save_solutions", lambda *_, **__: False)
-    assert (saving[0], loops()) == (7, 8)
+    assert (saving[0], loops()) == (7, 9)
     np.testing.assert_allclose(saving[1], grad(3.0), rtol=1e-12)  # same operations, same order

@@ -57,24 +57,29 @@ def test_sweep_refuses_what_changes_shapes_or_switches():
                  progress=False)
 
 
-def _still_tank(g):
-    """Still water whose gravity is the swept value (a scene built by the user, wrapped)."""
+def _tilted_tank(g, tilt):
+    """Water in a small tank under the swept gravity ``(tilt, g)``: a tilt sets it sloshing, so
+    the members' particles move apart (a scene built by the user, wrapped)."""
     scene = jf.scenes.hydrostatic(depth=0.1, width=0.1, dx=0.02)
-    return scene.replace(gravity=(0.0, g), dt=1.0e-3)
+    return scene.replace(gravity=(tilt, g), dt=1.0e-3)
 
 
-def test_a_failing_member_spoils_no_other():
-    """One member's gravity (−1e7 m/s²) throws its particles through the floor within a step:
-    that member reports the error, the two others equal their runs alone."""
-    result = jf.sweep(_still_tank, {"g": [-9.81, -1.0e7, -5.0]}, t_end=0.05, save_dt=0.025,
-                      progress=False)
-    assert result.failed == [1]
-    assert result.summary[1]["errors"]
-    singles = _one_by_one(_still_tank, result, (0, 2))
-    for i in (0, 2):
-        for name in ("p_bottom", "peak_speed"):
+def test_a_sweep_of_16_equals_its_members_alone_and_a_failing_member_spoils_none():
+    """17 members over 50 steps: 16 sloshing tanks (4 gravities × 4 tilts) and one whose gravity
+    (−1e7 m/s²) throws its particles through the floor within a step. That member reports the
+    error; each of the 16 others equals its run alone to 1e-10 (vmap may reorder the sums of a
+    member's neighbours, nothing more: the members share no reduction)."""
+    healthy = [(g, tilt) for g in (-9.81, -7.0, -5.0, -3.0) for tilt in (0.0, 0.5, 1.0, 2.0)]
+    grid = {"g": [g for g, _ in healthy] + [-1.0e7], "tilt": [t for _, t in healthy] + [0.0]}
+    result = jf.sweep(_tilted_tank, grid, product=False, t_end=0.05, save_dt=0.025, progress=False)
+    assert result.failed == [16]
+    assert result.summary[16]["errors"]
+    singles = _one_by_one(_tilted_tank, result, range(16))
+    assert np.ptp([singles[i]["peak_speed"][-1] for i in range(16)]) > 0.01  # the members differ
+    for i in range(16):
+        for name in ("p_bottom", "peak_speed", "kinetic_energy"):
             np.testing.assert_allclose(result.series[name][i], singles[i][name], rtol=1e-10,
-                                       atol=1e-12)
+                                       atol=1e-12, err_msg=f"member {i} {result.params[i]}: {name}")
 
 
 _SHARDED = textwrap.dedent("""

@@ -146,7 +146,11 @@ def toward_explicit(alpha, b, w, used) -> Float[Array, " k"]:
     q0 = jnp.minimum(alpha @ b + 0.5 * alpha @ w @ alpha, 0.0)
     q1, q2 = grad @ d, 0.5 * d @ w @ d
     curved = q2 > 0.0
-    root = (-q1 + jnp.sqrt(jnp.maximum(q1 * q1 - 4.0 * q2 * q0, 0.0))) / jnp.where(curved, 2.0 * q2, 1.0)
+    # the discriminant is 0 where no scale moves (d = 0): √ is kept off it, whose infinite slope
+    # times the zero cotangent of the branch not taken would make reverse-mode gradients NaN
+    disc = q1 * q1 - 4.0 * q2 * q0
+    real = disc > 0.0
+    root = (-q1 + jnp.where(real, jnp.sqrt(jnp.where(real, disc, 1.0)), 0.0)) / jnp.where(curved, 2.0 * q2, 1.0)
     flat = jnp.where(q1 <= 0.0, 1.0, -q0 / jnp.where(q1 > 0.0, q1, 1.0))
     t = jnp.clip(jnp.where(curved, root, flat), 0.0, 1.0)
     return alpha + t * d
