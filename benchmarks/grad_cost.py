@@ -3,7 +3,9 @@ steps, with and without checkpointing.
 
 Scene: still water, 2D, 2,500 particles (``hydrostatic(depth=0.5, width=0.5, dx=0.01)``); loss: the
 floor load after n steps; gradient w.r.t. gravity and density. Each measurement runs in a fresh
-process (peak RSS is a process's high-water mark): an ahead-of-time compile, then one timed run.
+process (peak RSS is a process's high-water mark): an ahead-of-time compile, then ``--repeats`` timed
+runs (median reported, every run kept: the 2 shared cores of the machine this was written on vary
+by up to 30 % between identical runs).
 Storing every step (``store_all``) took 8.5 GB at 200 steps, so it runs only up to ``--store-all-max``
 steps (default 200): at 2,000 it would need about 80 GB.
 
@@ -18,6 +20,7 @@ import json
 import os
 import platform
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -27,8 +30,9 @@ RESULTS = Path(__file__).resolve().parent / "results" / "grad_cost.json"
 MODES = ("forward", "checkpoint", "store_all")
 
 
-def measure(mode: str, n_steps: int) -> dict:
-    """One measurement in this process: seconds to compile, seconds of one run, peak RSS (MB)."""
+def measure(mode: str, n_steps: int, repeats: int) -> dict:
+    """One measurement in this process: seconds to compile, the median seconds of ``repeats``
+    runs, peak RSS (MB)."""
     import jax
 
     import jaxfsi as jf
@@ -53,12 +57,16 @@ def measure(mode: str, n_steps: int) -> dict:
 
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(model, state).compile()
-    t1 = time.perf_counter()
-    value, errors, grads = jax.block_until_ready(compiled(model, state))
-    t2 = time.perf_counter()
+    compile_s = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t1 = time.perf_counter()
+        value, errors, grads = jax.block_until_ready(compiled(model, state))
+        runs.append(time.perf_counter() - t1)
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return dict(mode=mode, steps=n_steps, particles=int(state.fluid.mask.sum()), compile_s=t1 - t0,
-                run_s=t2 - t1, peak_rss_mb=rss_mb, errors=int(errors), loss=float(value),
+    return dict(mode=mode, steps=n_steps, particles=int(state.fluid.mask.sum()), compile_s=compile_s,
+                run_s=statistics.median(runs), runs_s=runs, peak_rss_mb=rss_mb, errors=int(errors),
+                loss=float(value),
                 grad=[float(x) for g in grads for x in jax.numpy.ravel(g)])
 
 
@@ -67,17 +75,19 @@ def main(argv=None):
     parser.add_argument("--steps", type=int, nargs="+", default=[200, 2000])
     parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
     parser.add_argument("--store-all-max", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per measurement (median)")
     parser.add_argument("--one", nargs=2, metavar=("MODE", "STEPS"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one:
-        print(json.dumps(measure(args.one[0], int(args.one[1]))))
+        print(json.dumps(measure(args.one[0], int(args.one[1]), args.repeats)))
         return
     rows = []
     for n in args.steps:
         for mode in args.modes:
             if mode == "store_all" and n > args.store_all_max:
                 continue
-            proc = subprocess.run([sys.executable, __file__, "--one", mode, str(n)], capture_output=True, text=True)
+            proc = subprocess.run([sys.executable, __file__, "--one", mode, str(n), "--repeats", str(args.repeats)],
+                                  capture_output=True, text=True)
             if proc.returncode != 0:
                 rows.append(dict(mode=mode, steps=n, failed=proc.stderr.strip().splitlines()[-1:]))
             else:

@@ -37,6 +37,7 @@ from .probes import evaluate
 from .run import SimulationError, run
 from .scene import Scene
 from .simulate import simulate_first
+from .sph.neighbours import MEMBERS_AXIS
 
 #: Static capacities the build sizes from a member's initial state; a batch takes the largest.
 _CAPACITIES = {"fluid": ("wall_rows", "wall_links", "ppe_slots"), "walls": ("candidate_capacity",),
@@ -210,7 +211,7 @@ def _batched_chunk(physics, models, states, n_steps, n_active, probes):
         new = simulate_first(physics, model, state, n_steps, n_active)
         return new, evaluate(probes, physics, model, new)
 
-    return jax.vmap(one)(models, states)
+    return jax.vmap(one, axis_name=MEMBERS_AXIS)(models, states)
 
 
 _batched = eqx.filter_jit(_batched_chunk)

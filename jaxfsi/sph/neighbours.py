@@ -106,9 +106,27 @@ def allocate(physics: FluidPhysics, pts, *, extra_capacity: int = 0) -> Neighbou
                          cell_list_capacity=cells.id_buffer.shape[dim])
 
 
+#: The ``vmap`` axis name of a sweep's members (:func:`jaxfsi.sweep`).
+MEMBERS_AXIS = "members"
+
+
+def any_member(flag):
+    """``flag`` OR-ed over a sweep's members where the code runs under their ``vmap`` axis
+    (:data:`MEMBERS_AXIS`), else ``flag``. A ``lax.cond`` whose predicate differs between
+    members becomes a ``select`` that runs both branches for all of them at every step; with
+    one predicate for the batch it stays a branch. (Checked when traced: psum raises NameError
+    outside the axis.)"""
+    try:
+        return lax.psum(flag.astype(jnp.int32), MEMBERS_AXIS) > 0
+    except NameError:
+        return flag
+
+
 def update(physics: FluidPhysics, nbrs: NeighbourList, pts) -> NeighbourList:
     """The list ``nbrs`` brought up to the points ``pts`` (traceable): rebuilt at its capacities
-    once any point has moved half the skin since the last rebuild, as is otherwise."""
+    once any point has moved half the skin since the last rebuild, as is otherwise. In a sweep
+    every member's list is rebuilt when any member's is due (:func:`any_member`): a list rebuilt
+    early holds the same pairs, in the order of the new positions' cells."""
 
     def rebuild(_):
         cells = _cell_list(physics).update(pts, nbrs.cell_list_capacity)
@@ -117,7 +135,7 @@ def update(physics: FluidPhysics, nbrs: NeighbourList, pts) -> NeighbourList:
         return idx, pts, overflow
 
     moved_sq = jnp.max(jnp.sum((pts - nbrs.reference) ** 2, axis=1))
-    idx, reference, overflow = lax.cond(moved_sq > (0.5 * physics.skin) ** 2, rebuild,
+    idx, reference, overflow = lax.cond(any_member(moved_sq > (0.5 * physics.skin) ** 2), rebuild,
                                         lambda _: (nbrs.idx, nbrs.reference, nbrs.overflow), None)
     return dataclasses.replace(nbrs, idx=idx, reference=reference, overflow=overflow)
 
