@@ -51,14 +51,15 @@ def measure(batches, repeats):
     for label, (scene_fn, name, (lo, hi), fixed, t_end) in CASES.items():
         for n in batches:
             grid = {name: list(np.linspace(lo, hi, n)), **{k: [v] for k, v in fixed.items()}}
-            batched, sequential = [], []
+            batched, sequential, compiles = [], [], []
             for _ in range(repeats):
                 result = jf.sweep(scene_fn, grid, t_end=t_end, save_dt=t_end, progress=False)
                 batched.append(result.timing["run_s"])
+                compiles.append(result.timing["compile_s"])
                 sequential.append(_sequential(scene_fn, result.params, result.timing["dt"],
                                               result.timing["t_end"]))
             row = {"case": label, "members": n, "steps": result.timing["steps"],
-                   "compile_s": result.timing["compile_s"],
+                   "compile_s": compiles[0],  # later repeats reuse the compiled program
                    "batch_run_s": statistics.median(batched),
                    "sequential_run_s": statistics.median(sequential)}
             row["members_per_s_batch"] = n / row["batch_run_s"]

@@ -104,12 +104,7 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
     scene, so a progress bar that stops moving says why)."""
     reallocations = 0
     while True:
-        key = (state.nbrs.idx.shape if state.nbrs is not None else None,
-               None if physics.walls is None else physics.walls.candidate_capacity,
-               None if physics.fluid is None else (physics.fluid.wall_rows,
-                                                   physics.fluid.wall_links,
-                                                   physics.fluid.ppe_slots),
-               None if physics.frame is None else physics.frame.contact_pairs)
+        key = capacity_key(physics, state)
         if key not in compiled:
             t0 = time.perf_counter()
             compiled[key] = _chunk.lower(physics, model, state, n_steps,
@@ -133,18 +128,35 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
         if notify is not None:
             notify(f"step {int(state.step)}: {describe(fresh)}; growing the lists and recompiling "
                    f"(re-allocation {reallocations} of at most {max_reallocations})")
-        if fresh & ErrorBit.CANDIDATE_OVERFLOW:
-            physics = _with_more_candidates(physics)
-        if fresh & ErrorBit.WALL_ROWS_OVERFLOW:
-            physics = _with_more_fluid_room(physics, "wall_rows")
-        if fresh & ErrorBit.WALL_LINKS_OVERFLOW:
-            physics = _with_more_fluid_room(physics, "wall_links")
-        if fresh & ErrorBit.PPE_SLOTS_OVERFLOW:
-            physics = _with_more_fluid_room(physics, "ppe_slots")
-        if fresh & ErrorBit.CONTACT_OVERFLOW:
-            physics = _with_more_contact_pairs(physics)
+        physics = grown_physics(physics, fresh)
         if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
             state = _with_new_neighbours(physics, state, reallocations)
+
+
+def capacity_key(physics, state):
+    """The static sizes a compiled chunk is specialised to: the neighbour list's shape, the
+    candidate slots, the fluid's near-wall rows, links and PPE slots, the contact pairs."""
+    return (state.nbrs.idx.shape if state.nbrs is not None else None,
+            None if physics.walls is None else physics.walls.candidate_capacity,
+            None if physics.fluid is None else (physics.fluid.wall_rows, physics.fluid.wall_links,
+                                                physics.fluid.ppe_slots),
+            None if physics.frame is None else physics.frame.contact_pairs)
+
+
+def grown_physics(physics, fresh: ErrorBit):
+    """``physics`` with more room in each static capacity whose overflow bit is in ``fresh``
+    (the neighbour list, part of the state, is re-allocated by the caller)."""
+    if fresh & ErrorBit.CANDIDATE_OVERFLOW:
+        physics = _with_more_candidates(physics)
+    if fresh & ErrorBit.WALL_ROWS_OVERFLOW:
+        physics = _with_more_fluid_room(physics, "wall_rows")
+    if fresh & ErrorBit.WALL_LINKS_OVERFLOW:
+        physics = _with_more_fluid_room(physics, "wall_links")
+    if fresh & ErrorBit.PPE_SLOTS_OVERFLOW:
+        physics = _with_more_fluid_room(physics, "ppe_slots")
+    if fresh & ErrorBit.CONTACT_OVERFLOW:
+        physics = _with_more_contact_pairs(physics)
+    return physics
 
 
 def _summary(scene, state, series, timings, n_steps, reallocations, compile_s):

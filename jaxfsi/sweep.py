@@ -31,13 +31,17 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from .build import allocate_neighbours, build
+from .build import build
 from .errors import RECOVERABLE, ErrorBit, describe
 from .probes import evaluate
-from .run import SimulationError, run
+from .run import SimulationError, _with_new_neighbours, capacity_key, grown_physics, run
 from .scene import Scene
 from .simulate import simulate_first
-from .sph.neighbours import MEMBERS_AXIS
+from .sph.neighbours import MEMBERS_AXIS, widened
+
+#: Re-allocations of the batch's capacities per chunk (as ``jaxfsi.run``'s default) before the
+#: members still overflowing are left to be re-run alone.
+MAX_REALLOCATIONS = 5
 
 #: Static capacities the build sizes from a member's initial state; a batch takes the largest.
 _CAPACITIES = {"fluid": ("wall_rows", "wall_links", "ppe_slots"), "walls": ("candidate_capacity",),
@@ -52,8 +56,11 @@ class SweepResult:
         params: one dict of keyword arguments per member, in member order.
         series: ``"t"`` (frames,) and every probe, ``(members, frames)``.
         summary: per member: ``errors`` (a sentence, "" when none), ``rerun_alone`` (whether the
-            member overflowed in the batch and was re-run by itself), its final probe values.
-        timing: ``compile_s``, ``run_s`` of the batch, ``members``, ``devices``, ``processes``,
+            member still overflowed after the batch's re-allocations and was re-run by itself),
+            its final probe values.
+        timing: ``compile_s``, ``run_s`` of the batch (re-allocations' recompiles and re-runs
+            included), ``reallocations`` (of the batch's capacities, all chunks), ``members``,
+            ``devices``, ``processes``,
             ``dt`` (s, the step every member ran with), ``t_end`` (s), ``steps`` and
             ``steps_per_frame`` (the last frame may have fewer).
     """
@@ -178,17 +185,51 @@ def _build_members(scene_fn, members):
             raise ValueError(f"sweep: member {i} {members[i]} changes the static configuration "
                              f"({diff}) from member 0 {members[0]}: such a parameter switches "
                              "code paths or sizes and cannot be batched; sweep it with separate runs")
-    states = [b[2] for b in built]
-    if states[0].nbrs is not None:
-        width = max(s.nbrs.idx.shape[1] for s in states)
-        states = [s if s.nbrs.idx.shape[1] == width else eqx.tree_at(
-            lambda st: st.nbrs, s, allocate_neighbours(physics, s.fluid, s.walls,
-                                                       extra_capacity=width - s.nbrs.idx.shape[1]))
-            for s in states]
+    states = _same_width([b[2] for b in built])
     models = [b[1] for b in built]
     _same_shapes(models, "model", members)
     _same_shapes(states, "state", members)
     return scenes, physics, models, states
+
+
+def _same_width(states: list) -> list:
+    """Members' states with neighbour lists of one shape: the widest member's rows and its
+    largest cells (:func:`jaxfsi.sph.neighbours.widened`)."""
+    if states[0].nbrs is None:
+        return states
+    width = max(s.nbrs.max_occupancy for s in states)
+    cells = max(s.nbrs.cell_list_capacity for s in states)
+    return [eqx.tree_at(lambda st: st.nbrs, s, widened(s.nbrs, width, cells)) for s in states]
+
+
+def _batch_chunk(physics, model_b, state_b, n_steps, active, probes, compiled, devices):
+    """One chunk of the batch. Where any member overflows a list or capacity (a recoverable
+    bit), the capacities are grown for all members from the chunk's start, as :func:`jaxfsi.run`
+    grows a single run's, and the chunk is re-run: the batch goes on together instead of
+    finishing a run whose overflowed members must all be re-run alone. After
+    ``MAX_REALLOCATIONS`` the chunk is kept, and its overflowing members are re-run alone at the
+    end. Returns the new states, the probe row, the physics, the run and compile times (s) and
+    the re-allocations made."""
+    run_s = compile_s = 0.0
+    for reallocations in range(MAX_REALLOCATIONS + 1):
+        key = capacity_key(physics, state_b)
+        if key not in compiled:
+            t0 = time.perf_counter()
+            compiled[key] = _batched.lower(physics, model_b, state_b, n_steps, active, probes).compile()
+            compile_s += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        new_b, row = jax.block_until_ready(compiled[key](physics, model_b, state_b, n_steps, active,
+                                                         probes))
+        run_s += time.perf_counter() - t0
+        fresh = ErrorBit(int(np.bitwise_or.reduce(np.asarray(new_b.errors) & ~np.asarray(state_b.errors))))
+        if not (fresh & RECOVERABLE) or reallocations == MAX_REALLOCATIONS:
+            return new_b, row, physics, run_s, compile_s, reallocations
+        physics = grown_physics(physics, fresh)
+        if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
+            n = int(np.asarray(state_b.errors).shape[0])
+            members = [jax.tree_util.tree_map(lambda a: a[i], state_b) for i in range(n)]
+            members = _same_width([_with_new_neighbours(physics, m, reallocations + 1) for m in members])
+            state_b = _shard(_stack(members), n, devices)
 
 
 def _shard(tree, n_members: int, devices):
@@ -260,19 +301,15 @@ def sweep(scene_fn: Callable[..., Scene], grid: Mapping[str, Sequence[Any]], *,
     model_b = _shard(_stack([models[i] for i in mine]), len(mine), devices)
     state_b = _shard(_stack([states[i] for i in mine]), len(mine), devices)
     first = jax.vmap(lambda m, s: evaluate(probes, physics, m, s))(model_b, state_b)
-    rows = [first]
-    t0 = time.perf_counter()
-    compiled = _batched.lower(physics, model_b, state_b, per_chunk, jnp.int32(per_chunk),
-                              probes).compile()
-    compile_s = time.perf_counter() - t0
-    run_s = 0.0
+    rows, compiled, run_s, compile_s, reallocations = [first], {}, 0.0, 0.0, 0
     for chunk in tqdm(range(n_chunks), desc=f"sweep of {len(members)}", disable=not progress,
                       unit="frame"):
         active = jnp.int32(min(per_chunk, n_total - chunk * per_chunk))
-        t0 = time.perf_counter()
-        state_b, row = jax.block_until_ready(compiled(physics, model_b, state_b, per_chunk, active,
-                                                      probes))
-        run_s += time.perf_counter() - t0
+        state_b, row, physics, chunk_run_s, chunk_compile_s, grown = _batch_chunk(
+            physics, model_b, state_b, per_chunk, active, probes, compiled, devices)
+        run_s += chunk_run_s
+        compile_s += chunk_compile_s
+        reallocations += grown
         rows.append(row)
     local = {k: np.stack([np.asarray(r[k])[:len(mine)] for r in rows], 1) for k in rows[0]}
     local["errors"] = np.asarray(state_b.errors)[:len(mine)]
@@ -297,7 +334,7 @@ def sweep(scene_fn: Callable[..., Scene], grid: Mapping[str, Sequence[Any]], *,
         info.update({f"final_{k}": float(v[i, -1]) for k, v in series.items()})
         summary.append(info)
     series = {"t": gathered["t"][0], **series}
-    timing = {"compile_s": compile_s, "run_s": run_s, "members": len(members),
+    timing = {"compile_s": compile_s, "run_s": run_s, "reallocations": reallocations, "members": len(members),
               "devices": len(devices), "processes": n_proc, "dt": dt, "t_end": t_end,
               "steps": n_total, "steps_per_frame": per_chunk}
     return SweepResult(params=members, series=series, summary=summary, timing=timing)

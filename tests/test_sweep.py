@@ -74,12 +74,32 @@ def test_a_sweep_of_16_equals_its_members_alone_and_a_failing_member_spoils_none
     result = jf.sweep(_tilted_tank, grid, product=False, t_end=0.05, save_dt=0.025, progress=False)
     assert result.failed == [16]
     assert result.summary[16]["errors"]
+    assert not any(s["rerun_alone"] for s in result.summary[:16])  # the batch's own series
     singles = _one_by_one(_tilted_tank, result, range(16))
     assert np.ptp([singles[i]["peak_speed"][-1] for i in range(16)]) > 0.01  # the members differ
     for i in range(16):
         for name in ("p_bottom", "peak_speed", "kinetic_energy"):
             np.testing.assert_allclose(result.series[name][i], singles[i][name], rtol=1e-10,
                                        atol=1e-12, err_msg=f"member {i} {result.params[i]}: {name}")
+
+
+def _bore(peak_velocity):
+    return jf.scenes.piston_bore(dx=0.05, peak_velocity=peak_velocity)
+
+
+def test_a_batch_that_overflows_grows_its_lists_and_goes_on_together():
+    """Piston bores at 1 and 4 m/s (240 particles, 83 steps to 0.1 s): the water the pistons
+    push together overflows the neighbour lists sized at the start. The batch grows them for
+    both members and re-runs the chunk, as ``jf.run`` does for one run, instead of finishing a
+    run whose members must then each be re-run alone; both equal their runs alone to 1e-10."""
+    result = jf.sweep(_bore, {"peak_velocity": [1.0, 4.0]}, t_end=0.1, save_dt=0.05, progress=False)
+    assert result.timing["reallocations"] >= 1
+    assert result.failed == [] and not any(s["rerun_alone"] for s in result.summary)
+    singles = _one_by_one(_bore, result, (0, 1))
+    for i in (0, 1):
+        for name in ("kinetic_energy", "peak_speed"):
+            np.testing.assert_allclose(result.series[name][i], singles[i][name], rtol=1e-10, atol=1e-12,
+                                       err_msg=f"member {i}: {name}")
 
 
 _SHARDED = textwrap.dedent("""

@@ -106,6 +106,19 @@ def allocate(physics: FluidPhysics, pts, *, extra_capacity: int = 0) -> Neighbou
                          cell_list_capacity=cells.id_buffer.shape[dim])
 
 
+def widened(nbrs: NeighbourList, max_occupancy: int, cell_list_capacity: int) -> NeighbourList:
+    """``nbrs`` with rows of ``max_occupancy`` slots (its own padded with ``n_points``) and
+    cells of ``cell_list_capacity`` slots at its next rebuild, both at least its own: the same
+    neighbours in a list of a batch's common shape."""
+    extra = max_occupancy - nbrs.max_occupancy
+    if extra < 0 or cell_list_capacity < nbrs.cell_list_capacity:
+        raise ValueError(f"widened: {max_occupancy} slots and cells of {cell_list_capacity} are "
+                         f"narrower than the list's {nbrs.max_occupancy} and {nbrs.cell_list_capacity}")
+    idx = jnp.pad(nbrs.idx, ((0, 0), (0, extra)), constant_values=nbrs.n_points)
+    return dataclasses.replace(nbrs, idx=idx, max_occupancy=max_occupancy,
+                               cell_list_capacity=cell_list_capacity)
+
+
 #: The ``vmap`` axis name of a sweep's members (:func:`jaxfsi.sweep`).
 MEMBERS_AXIS = "members"
 
