@@ -28,6 +28,7 @@ import numpy as np
 import jaxfsi as jf
 from jaxfsi.simulate import simulate
 
+
 def _bore(peak_velocity):
     """The piston bore at dx = 0.05 m (240 particles) with neighbour rows twice as wide as the
     start needs: at the build's 1.3× the water the piston pushes together overflows them within

@@ -57,7 +57,7 @@ _chunk = eqx.filter_jit(simulate_first)
 _probe = eqx.filter_jit(evaluate)
 
 
-def _with_new_neighbours(physics, state, growth: int):
+def with_new_neighbours(physics, state, growth: int):
     """The same state with a re-allocated neighbour list that has ``growth`` more slots."""
     nbrs = allocate_neighbours(physics, state.fluid, state.walls,
                                extra_capacity=state.nbrs.idx.shape[1] // 4 * growth)
@@ -130,7 +130,7 @@ def _run_chunk(physics, model, state, n_steps, compiled, max_reallocations, n_ac
                    f"(re-allocation {reallocations} of at most {max_reallocations})")
         physics = grown_physics(physics, fresh)
         if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
-            state = _with_new_neighbours(physics, state, reallocations)
+            state = with_new_neighbours(physics, state, reallocations)
 
 
 def capacity_key(physics, state):

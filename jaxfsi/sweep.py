@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 from .build import build
 from .errors import RECOVERABLE, ErrorBit, describe
 from .probes import evaluate
-from .run import SimulationError, _with_new_neighbours, capacity_key, grown_physics, run
+from .run import SimulationError, capacity_key, grown_physics, run, with_new_neighbours
 from .scene import Scene
 from .simulate import simulate_first
 from .sph.neighbours import MEMBERS_AXIS, widened
@@ -226,9 +226,9 @@ def _batch_chunk(physics, model_b, state_b, n_steps, active, probes, compiled, d
             return new_b, row, physics, run_s, compile_s, reallocations
         physics = grown_physics(physics, fresh)
         if fresh & ErrorBit.NEIGHBOUR_OVERFLOW:
-            n = int(np.asarray(state_b.errors).shape[0])
+            n = state_b.errors.shape[0]
             members = [jax.tree_util.tree_map(lambda a: a[i], state_b) for i in range(n)]
-            members = _same_width([_with_new_neighbours(physics, m, reallocations + 1) for m in members])
+            members = _same_width([with_new_neighbours(physics, m, reallocations + 1) for m in members])
             state_b = _shard(_stack(members), n, devices)
 
 
